@@ -1,0 +1,625 @@
+"""H-infinity output-feedback synthesis by linear matrix inequalities.
+
+Formulation of Gahinet & Apkarian (1994): for the plant
+
+    dx = A x + B1 w + B2 u,   z = C1 x + D11 w + D12 u,   y = C2 x + D21 w
+
+a controller of the plant's order with ``||T_wz||_inf < gamma`` exists iff there
+are symmetric ``R, S`` with
+
+    [N_R 0; 0 I]' [A R + R A', R C1', B1; C1 R, -g I, D11; B1', D11', -g I] [N_R 0; 0 I] < 0
+    [N_S 0; 0 I]' [A' S + S A, S B1, C1'; B1' S, -g I, D11'; C1, D11, -g I] [N_S 0; 0 I] < 0
+    [R I; I S] >= 0
+
+where ``N_R`` and ``N_S`` span the null spaces of ``[B2' D12']`` and ``[C2 D21]``.
+No rank condition on ``D12``/``D21`` is needed (unlike the Riccati method).
+The controller is then reconstructed from the closed-loop Lyapunov matrix
+built from ``R`` and ``S`` by solving the bounded-real-lemma LMI, which is
+affine in the controller matrices once that matrix is fixed; the
+reconstruction minimises the controller's matrix norm, which keeps its poles
+moderate.
+
+Every LMI is written as ``vec(M) = Phi @ vec(X) + ...`` with the data in cvxpy
+Parameters, so the problems are compiled once per size and re-solved for
+every plant of that size (a grid of designs).
+
+References
+----------
+P. Gahinet, P. Apkarian, "A linear matrix inequality approach to H-infinity
+control", Int. J. Robust Nonlinear Control 4 (1994) 421-448.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import control
+import cvxpy as cp
+import numpy as np
+import scipy.linalg as la
+
+from ..analysis.norms import hinf_norm, is_stable
+from ..errors import InfeasibleError, SolverError, SynthesisError
+from .genplant import partition
+from .pole_region import PoleRegion, in_region
+from .scaling import PlantScaling, balancing_transform, scale_plant, unscale_controller
+
+__all__ = ["HinfLmiResult", "hinfsyn_lmi", "SOLVERS"]
+
+#: Conic solvers accepted by :func:`hinfsyn_lmi` (cvxpy names).
+SOLVERS: tuple[str, ...] = ("CLARABEL", "SCS", "CVXOPT")
+
+# Settings that make each solver deliver a usable solution on these
+# ill-conditioned problems (measured on the paper axis; see docs/solvers.md).
+_DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
+    "CLARABEL": {},
+    "SCS": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 200_000, "acceleration_lookback": 0},
+    "CVXOPT": {"kktsolver": "robust", "abstol": 1e-10, "reltol": 1e-9, "feastol": 1e-10, "max_iters": 200},
+}
+
+
+@dataclass
+class HinfLmiResult:
+    """Result of :func:`hinfsyn_lmi`.
+
+    Attributes
+    ----------
+    controller : control.StateSpace
+        The controller, ``u = +K y`` (closed loop ``control.lft(P, K)``).
+    gamma : float
+        The level the returned controller is certified for: the LMI level used
+        in the reconstruction, confirmed by an independent AB13DD norm of the
+        closed loop (``closed_loop_norm <= gamma``).
+    gamma_opt : float
+        The smallest level the LMIs proved feasible.
+    closed_loop : control.StateSpace
+        ``lft(P, controller)``.
+    closed_loop_norm : float
+        Its H-infinity norm computed independently (SLICOT AB13DD).
+    solver : str
+        The conic solver used.
+    solve_time : float
+        Wall time spent inside the conic solver(s) [s].
+    timings : dict
+        Wall time per phase: ``build``, ``solve``, ``reconstruct``, ``verify`` [s].
+    info : dict
+        Diagnostics: back-off, condition numbers, largest controller pole, ...
+    """
+
+    controller: control.StateSpace
+    gamma: float
+    gamma_opt: float
+    closed_loop: control.StateSpace
+    closed_loop_norm: float
+    solver: str
+    solve_time: float
+    timings: dict[str, float] = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------
+# vec-form helpers
+# --------------------------------------------------------------------------
+
+
+def _block_rows(m: int, i0: int, j0: int, p: int, q: int) -> np.ndarray:
+    """Indices in vec(M) (column-major, M m-by-m) of the block M[i0:i0+p, j0:j0+q]."""
+    i = i0 + np.arange(p)[:, None]
+    j = j0 + np.arange(q)[None, :]
+    return (i + j * m).ravel(order="F")
+
+
+def _sym_coeff(Lm: np.ndarray, Nm: np.ndarray) -> np.ndarray:
+    """Coefficients of ``X -> L X N + N' X L'`` in vec form (``X`` square)."""
+    return np.kron(Nm.T, Lm) + np.kron(Lm, Nm.T)
+
+
+def _null(M: np.ndarray) -> np.ndarray:
+    """Orthonormal basis of the null space of M (by SVD)."""
+    if M.shape[0] == 0:
+        return np.eye(M.shape[1])
+    u, s, vt = la.svd(M)
+    tol = max(M.shape) * np.finfo(float).eps * (s[0] if s.size else 1.0)
+    rank = int(np.sum(s > tol))
+    return vt[rank:].T
+
+
+# --------------------------------------------------------------------------
+# Compiled problems (built once per size, re-solved with new Parameter values)
+# --------------------------------------------------------------------------
+
+
+class _Stage1:
+    """min gamma s.t. the two projected LMIs and the coupling LMI."""
+
+    def __init__(self, n: int, m1: int, m2: int, *, fixed_gamma: bool, bounded: bool) -> None:
+        self.n, self.m1, self.m2, self.fixed = n, m1, m2, fixed_gamma
+        self.R = cp.Variable((n, n), symmetric=True)
+        self.S = cp.Variable((n, n), symmetric=True)
+        self.Phi1 = cp.Parameter((m1 * m1, n * n))
+        self.g1 = cp.Parameter(m1 * m1)
+        self.c1 = cp.Parameter(m1 * m1)
+        self.Phi2 = cp.Parameter((m2 * m2, n * n))
+        self.g2 = cp.Parameter(m2 * m2)
+        self.c2 = cp.Parameter(m2 * m2)
+        self.eps = cp.Parameter(nonneg=True)
+        self.bound = cp.Parameter(nonneg=True)
+        if fixed_gamma:
+            self.gamma = cp.Parameter(nonneg=True)
+        else:
+            self.gamma = cp.Variable()
+        g = self.gamma
+        L1 = cp.reshape(self.Phi1 @ cp.vec(self.R, order="F") + g * self.g1 + self.c1, (m1, m1), order="F")
+        L2 = cp.reshape(self.Phi2 @ cp.vec(self.S, order="F") + g * self.g2 + self.c2, (m2, m2), order="F")
+        I = np.eye(n)
+        if fixed_gamma:
+            # Back-off: at a fixed level above the optimum, the solution with
+            # the largest common margin t on all three LMIs (a "centred"
+            # solution; I - R S stays away from singular and the controller's
+            # poles moderate).  t <= 1 keeps the problem bounded.
+            self.t = cp.Variable()
+            cons = [
+                L1 << -self.t * np.eye(m1),
+                L2 << -self.t * np.eye(m2),
+                cp.bmat([[self.R, I], [I, self.S]]) >> self.t * np.eye(2 * n),
+                self.t <= 1.0,
+            ]
+            obj = cp.Maximize(self.t)
+        else:
+            cons = [
+                L1 << -self.eps * np.eye(m1),
+                L2 << -self.eps * np.eye(m2),
+                cp.bmat([[self.R, I], [I, self.S]]) >> 0,
+            ]
+            obj = cp.Minimize(self.gamma)
+        if bounded:
+            cons += [self.R << self.bound * I, self.S << self.bound * I]
+        self.problem = cp.Problem(obj, cons)
+
+
+class _Stage2:
+    """Controller matrices from the bounded-real LMI with the Lyapunov matrix fixed."""
+
+    def __init__(self, mk: int, nk_out: int, nk_in: int) -> None:
+        self.mk = mk
+        self.Theta = cp.Variable((nk_out, nk_in))
+        self.Phi = cp.Parameter((mk * mk, nk_out * nk_in))
+        self.psi = cp.Parameter(mk * mk)
+        self.eps = cp.Parameter(nonneg=True)
+        self.t = cp.Variable()
+        M = cp.reshape(self.Phi @ cp.vec(self.Theta, order="F") + self.psi, (mk, mk), order="F")
+        norm_lmi = cp.bmat(
+            [[self.t * np.eye(nk_out), self.Theta], [self.Theta.T, self.t * np.eye(nk_in)]]
+        )
+        self.problem = cp.Problem(cp.Minimize(self.t), [M << -self.eps * np.eye(mk), norm_lmi >> 0])
+
+
+_CACHE: dict[tuple, Any] = {}
+
+
+def _stage1(n: int, m1: int, m2: int, fixed: bool, bounded: bool) -> _Stage1:
+    key = ("s1", n, m1, m2, fixed, bounded)
+    if key not in _CACHE:
+        _CACHE[key] = _Stage1(n, m1, m2, fixed_gamma=fixed, bounded=bounded)
+    return _CACHE[key]
+
+
+def _stage2(mk: int, a: int, b: int) -> _Stage2:
+    key = ("s2", mk, a, b)
+    if key not in _CACHE:
+        _CACHE[key] = _Stage2(mk, a, b)
+    return _CACHE[key]
+
+
+def clear_problem_cache() -> None:
+    """Forget the compiled cvxpy problems (the next synthesis rebuilds them)."""
+    _CACHE.clear()
+
+
+# --------------------------------------------------------------------------
+# Stage 1: the projected LMIs in (R, S)
+# --------------------------------------------------------------------------
+
+
+def _stage1_data(M: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    A, B1, B2, C1, C2 = M["A"], M["B1"], M["B2"], M["C1"], M["C2"]
+    D11, D12, D21 = M["D11"], M["D12"], M["D21"]
+    n, nw, nz = A.shape[0], B1.shape[1], C1.shape[0]
+    NR = _null(np.hstack([B2.T, D12.T]))  # (n+nz) x kR
+    NS = _null(np.hstack([C2, D21]))  # (n+nw) x kS
+    kR, kS = NR.shape[1], NS.shape[1]
+    N1, N2 = NR[:n], NR[n:]
+    M1, M2 = NS[:n], NS[n:]
+    m1, m2 = kR + nw, kS + nz
+    # LMI 1: [L R N1 + N1' R L' - g N2'N2, N1'B1 + N2'D11; *, -g I]
+    L = N1.T @ A + N2.T @ C1
+    Phi1 = np.zeros((m1 * m1, n * n))
+    Phi1[_block_rows(m1, 0, 0, kR, kR)] = _sym_coeff(L, N1)
+    g1 = np.zeros(m1 * m1)
+    g1[_block_rows(m1, 0, 0, kR, kR)] = -(N2.T @ N2).ravel(order="F")
+    g1[_block_rows(m1, kR, kR, nw, nw)] = -np.eye(nw).ravel(order="F")
+    c1 = np.zeros(m1 * m1)
+    off = N1.T @ B1 + N2.T @ D11
+    c1[_block_rows(m1, 0, kR, kR, nw)] = off.ravel(order="F")
+    c1[_block_rows(m1, kR, 0, nw, kR)] = off.T.ravel(order="F")
+    # LMI 2: [M1' S L2 + L2' S M1 - g M2'M2, M1'C1' + M2'D11'; *, -g I]
+    L2 = A @ M1 + B1 @ M2
+    Phi2 = np.zeros((m2 * m2, n * n))
+    Phi2[_block_rows(m2, 0, 0, kS, kS)] = _sym_coeff(M1.T, L2)
+    g2 = np.zeros(m2 * m2)
+    g2[_block_rows(m2, 0, 0, kS, kS)] = -(M2.T @ M2).ravel(order="F")
+    g2[_block_rows(m2, kS, kS, nz, nz)] = -np.eye(nz).ravel(order="F")
+    c2 = np.zeros(m2 * m2)
+    off2 = M1.T @ C1.T + M2.T @ D11.T
+    c2[_block_rows(m2, 0, kS, kS, nz)] = off2.ravel(order="F")
+    c2[_block_rows(m2, kS, 0, nz, kS)] = off2.T.ravel(order="F")
+    return {"Phi1": Phi1, "g1": g1, "c1": c1, "Phi2": Phi2, "g2": g2, "c2": c2, "m1": m1, "m2": m2}
+
+
+def _solve(problem: cp.Problem, solver: str, options: dict[str, Any]) -> float:
+    t0 = time.perf_counter()
+    try:
+        problem.solve(solver=solver, **options)
+    except cp.error.SolverError as exc:
+        raise SolverError(f"{solver} failed: {exc}") from None
+    return time.perf_counter() - t0
+
+
+def _ok(problem: cp.Problem) -> bool:
+    return problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
+
+
+# --------------------------------------------------------------------------
+# Stage 2: reconstruction
+# --------------------------------------------------------------------------
+
+
+def _split(R: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``M, N`` with ``M N' = I - R S``, split evenly by the SVD (best conditioned)."""
+    E = np.eye(R.shape[0]) - R @ S
+    U, s, Vt = la.svd(E)
+    sq = np.sqrt(s)
+    return U * sq[None, :], Vt.T * sq[None, :]
+
+
+def _stage2_data(M: dict[str, np.ndarray], R: np.ndarray, S: np.ndarray, gamma: float) -> dict[str, Any]:
+    """Bounded-real LMI after the congruence ``diag(Pi, I)`` (``Pi = [R I; M' 0]``).
+
+    With ``X_cl [R; M'] = [I; 0]`` the closed-loop LMI becomes affine in
+    ``Theta^ = [A^ B^; C^ D^]`` and involves only ``R`` and ``S``, never the
+    (badly conditioned) ``X_cl`` itself:
+
+        [[A R + R A',  A,          B1,      (C1 R)'],
+         [A',          S A + A'S,  S B1,    C1'    ],
+         [B1',         B1'S,       -g I,    D11'   ],
+         [C1 R,        C1,         D11,     -g I   ]] + sym(Ph' Theta^ Qh) < 0
+
+    with ``Ph' = [0 B2; I 0; 0 0; 0 D12]`` and ``Qh = [I 0 0 0; 0 C2 D21 0]``.
+    """
+    A, B1, B2, C1, C2 = M["A"], M["B1"], M["B2"], M["C1"], M["C2"]
+    D11, D12, D21 = M["D11"], M["D12"], M["D21"]
+    n, nw, nz, nu, ny = A.shape[0], B1.shape[1], C1.shape[0], B2.shape[1], C2.shape[0]
+    Z = np.zeros
+    mk = 2 * n + nw + nz
+    Psi = np.block(
+        [
+            [A @ R + R @ A.T, A, B1, (C1 @ R).T],
+            [A.T, S @ A + A.T @ S, S @ B1, C1.T],
+            [B1.T, B1.T @ S, -gamma * np.eye(nw), D11.T],
+            [C1 @ R, C1, D11, -gamma * np.eye(nz)],
+        ]
+    )
+    Pt = np.block(
+        [
+            [Z((n, n)), B2],
+            [np.eye(n), Z((n, nu))],
+            [Z((nw, n)), Z((nw, nu))],
+            [Z((nz, n)), D12],
+        ]
+    )  # mk x (n+nu)
+    Q = np.block([[np.eye(n), Z((n, n)), Z((n, nw)), Z((n, nz))], [Z((ny, n)), C2, D21, Z((ny, nz))]])
+    K1 = np.kron(Q.T, Pt)  # vec(Pt Theta Q)
+    idx = np.arange(mk * mk).reshape(mk, mk, order="F").T.ravel(order="F")
+    Phi = K1 + K1[idx]
+    return {"Phi": Phi, "psi": Psi.ravel(order="F"), "mk": mk, "shape": (n + nu, n + ny), "nk": n}
+
+
+def _recover(
+    M: dict[str, np.ndarray], R: np.ndarray, S: np.ndarray, Th: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Controller matrices from ``Theta^`` (inverse of the change of variables)."""
+    A, B2, C2 = M["A"], M["B2"], M["C2"]
+    n = A.shape[0]
+    Mm, Nm = _split(R, S)
+    Ah, Bh, Ch, Dh = Th[:n, :n], Th[:n, n:], Th[n:, :n], Th[n:, n:]
+    DK = Dh
+    CK = la.solve(Mm, (Ch - DK @ C2 @ R).T).T  # (C^ - DK C2 R) M^-T
+    BK = la.solve(Nm, Bh - S @ B2 @ DK)
+    inner = Ah - S @ A @ R - Bh @ C2 @ R - S @ B2 @ Ch + S @ B2 @ DK @ C2 @ R
+    AK = la.solve(Nm, la.solve(Mm, inner.T).T)
+    return AK, BK, CK, DK
+
+
+# --------------------------------------------------------------------------
+# Public function
+# --------------------------------------------------------------------------
+
+
+def hinfsyn_lmi(
+    P: control.StateSpace,
+    nmeas: int,
+    ncon: int,
+    *,
+    solver: str = "CLARABEL",
+    backoff: float = 0.0,
+    pole_region: PoleRegion | None = None,
+    solver_options: dict[str, Any] | None = None,
+    balance: bool = True,
+    rebalance: bool = True,
+    coordinates: np.ndarray | None = None,
+    eps: float = 1e-8,
+    bound: float | None = None,
+    verify: bool = True,
+) -> HinfLmiResult:
+    """H-infinity synthesis by LMIs, full-order controller.
+
+    Without ``pole_region`` this is the Gahinet-Apkarian (1994) method: the
+    projected LMIs in ``(R, S)`` give ``gamma_opt``, and the controller is
+    reconstructed from the bounded-real LMI with the closed-loop Lyapunov
+    matrix built from ``R, S``.  With ``pole_region`` every closed-loop pole is
+    also constrained to the region (Chilali-Gahinet 1996) through the
+    linearizing change of variables of Scherer-Gahinet-Chilali (1997); the
+    reported ``gamma`` is then the bound certified with a common Lyapunov
+    matrix.
+
+    Parameters
+    ----------
+    P : control.StateSpace
+        Generalized plant, inputs ``[w; u]`` and outputs ``[z; y]``
+        (measurements and controls last, as in ``control.hinfsyn``).
+    nmeas, ncon : int
+        Number of measurements ``y`` and controls ``u``.
+    solver : {"CLARABEL", "SCS", "CVXOPT"}
+        Conic solver used through cvxpy.
+    backoff : float
+        Relative back-off from the optimum: the controller is reconstructed at
+        ``gamma = (1 + backoff) * gamma_opt`` from a well-conditioned solution
+        of the LMIs.  ``0`` (default) returns a controller at the optimum.
+    pole_region : PoleRegion, optional
+        Closed-loop pole region (minimum damping, maximum frequency, minimum
+        decay rate).
+    solver_options : dict, optional
+        Extra keyword arguments for the solver (override the defaults).
+    balance : bool
+        Balance and frequency-scale the plant before the LMIs.
+    rebalance : bool
+        After the first solve, change to coordinates where ``R`` and ``S`` are
+        equal and diagonal and solve again (better-conditioned reconstruction).
+    coordinates : ndarray, optional
+        Initial state transformation (e.g. from a neighbouring design's
+        ``info["coordinates"]``); replaces TB01ID balancing.
+    eps : float
+        Margin of the strict inequalities, relative to the scaled problem.
+    bound : float, optional
+        Upper bound on the eigenvalues of ``R`` and ``S`` (scaled problem);
+        none by default (a loose bound only worsens the solver's scaling).
+    verify : bool
+        Compute the closed-loop norm independently (AB13DD) and check it.
+
+    Returns
+    -------
+    HinfLmiResult
+
+    Raises
+    ------
+    SolverError
+        Unknown solver or a solver that returned no usable solution.
+    InfeasibleError
+        No stabilising controller exists (or the LMIs are infeasible).
+    SynthesisError
+        The reconstructed controller does not achieve the certified level.
+    """
+    solver = str(solver).upper()
+    if solver not in SOLVERS:
+        raise SolverError(f"unknown solver {solver!r}; choose one of {', '.join(SOLVERS)}")
+    if solver not in cp.installed_solvers():
+        raise SolverError(f"solver {solver} is not installed")
+    if isinstance(backoff, bool) or not (
+        isinstance(backoff, (int, float)) and math.isfinite(backoff) and backoff >= 0
+    ):
+        raise SynthesisError(f"backoff must be a finite number >= 0, got {backoff!r}")
+    options = dict(_DEFAULT_OPTIONS[solver])
+    options.update(solver_options or {})
+    P = control.ss(P)
+    Mfull = partition(P, nmeas, ncon)
+    for k, v in Mfull.items():
+        if not np.all(np.isfinite(v)):
+            raise SynthesisError(f"generalized plant matrix {k} contains NaN or inf")
+    D22 = Mfull["D22"]
+    timings = {"build": 0.0, "solve": 0.0, "reconstruct": 0.0, "verify": 0.0}
+    t_start = time.perf_counter()
+    info: dict[str, Any] = {"backoff": backoff}
+
+    M0 = {k: v for k, v in Mfull.items() if k != "D22"}
+    Ms, sc = scale_plant(M0, T=coordinates, balance=balance)
+    n = Ms["A"].shape[0]
+
+    def timed_solve(problem: cp.Problem, slv: str, opts: dict[str, Any]) -> float:
+        dt = _solve(problem, slv, opts)
+        timings["solve"] += dt
+        return dt
+
+    region = pole_region if pole_region is not None and not pole_region.empty else None
+    if region is None:
+        gamma_opt, R, S, Ms, sc = _projected(Ms, sc, M0, n, solver, options, eps, bound, rebalance, timings)
+        gamma_level = gamma_opt * (1.0 + backoff)
+        if backoff > 0:
+            R, S = _well_conditioned(Ms, n, gamma_level, R, S, solver, options, eps, bound, timings, info)
+        Theta, gamma_level = _reconstruct(Ms, R, S, gamma_level, solver, options, eps, timings)
+    else:
+        from .multiobjective import solve_multiobjective
+
+        def mo(Mx, level=None):
+            return solve_multiobjective(
+                Mx, region, w0=sc.w0, solver=solver, options=options, eps=eps,
+                gamma_level=level, solve_fn=timed_solve,
+            )
+
+        try:
+            gamma_opt, R, S, Theta, _ = mo(Ms)
+        except SolverError:
+            gamma_opt = math.nan
+        if rebalance or not math.isfinite(gamma_opt):
+            T2 = None
+            if math.isfinite(gamma_opt):
+                try:
+                    T2 = balancing_transform(R, S)
+                except la.LinAlgError:
+                    T2 = None
+            if T2 is not None and np.all(np.isfinite(T2)):
+                Ms, sc = scale_plant(M0, T=sc.T @ T2, w0=sc.w0)
+                try:
+                    gamma_opt, R, S, Theta, _ = mo(Ms)
+                except SolverError:
+                    pass
+        if not math.isfinite(gamma_opt):
+            raise SolverError(f"{solver} failed on the region-constrained LMIs")
+        gamma_level = gamma_opt
+        if backoff > 0:
+            gamma_level = gamma_opt * (1.0 + backoff)
+            try:
+                _, R, S, Theta, _ = mo(Ms, gamma_level)
+            except (SolverError, InfeasibleError):
+                gamma_level = gamma_opt
+    info["cond_R"] = float(np.linalg.cond(R))
+    info["cond_S"] = float(np.linalg.cond(S))
+
+    t0 = time.perf_counter()
+    AK, BK, CK, DK = _recover(Ms, R, S, Theta)
+    AK, BK, CK, DK = unscale_controller(AK, BK, CK, DK, sc)
+    if np.any(D22 != 0):  # loop shifting: K = K0 (I + D22 K0)^-1
+        K = control.feedback(control.ss(AK, BK, CK, DK), control.ss([], [], [], D22), sign=-1)
+    else:
+        K = control.ss(AK, BK, CK, DK)
+    timings["reconstruct"] += time.perf_counter() - t0
+    info["coordinates"] = sc.T
+    info["gamma_level"] = gamma_level
+    poles = np.linalg.eigvals(np.asarray(K.A)) if K.nstates else np.zeros(0)
+    info["max_controller_pole"] = float(np.max(np.abs(poles))) if poles.size else 0.0
+    info["controller_norm"] = float(np.linalg.norm(Theta, 2))
+
+    t0 = time.perf_counter()
+    CL = P.lft(K, ncon, nmeas)
+    norm = math.nan
+    if verify:
+        if not is_stable(CL):
+            raise SynthesisError(
+                f"reconstructed controller does not stabilise the plant (gamma_opt={gamma_opt:.6g})"
+            )
+        norm, _ = hinf_norm(CL)
+        if norm > gamma_level * (1.0 + 1e-3):
+            raise SynthesisError(
+                f"closed-loop norm {norm:.6g} exceeds the certified level {gamma_level:.6g}"
+            )
+        if region is not None:
+            info["in_region"] = in_region(CL.poles(), region, rtol=1e-3)
+    timings["verify"] = time.perf_counter() - t0
+    timings["total"] = time.perf_counter() - t_start
+    return HinfLmiResult(
+        controller=K,
+        gamma=float(gamma_level),
+        gamma_opt=float(gamma_opt),
+        closed_loop=CL,
+        closed_loop_norm=float(norm),
+        solver=solver,
+        solve_time=float(timings["solve"]),
+        timings=timings,
+        info=info,
+    )
+
+
+def _set_stage1(prob: _Stage1, d: dict[str, np.ndarray], eps: float, bound: float) -> None:
+    for name in ("Phi1", "g1", "c1", "Phi2", "g2", "c2"):
+        getattr(prob, name).value = d[name]
+    prob.eps.value = eps
+    if bound is not None:
+        prob.bound.value = bound
+
+
+def _projected(Ms, sc, M0, n, solver, options, eps, bound, rebalance, timings):
+    """Stage 1: min gamma over the projected LMIs (optionally in rebalanced coordinates)."""
+
+    def once(Mx):
+        t0 = time.perf_counter()
+        d = _stage1_data(Mx)
+        prob = _stage1(n, d["m1"], d["m2"], False, bound is not None)
+        _set_stage1(prob, d, eps, bound)
+        timings["build"] += time.perf_counter() - t0
+        try:
+            timings["solve"] += _solve(prob.problem, solver, options)
+        except SolverError:
+            return None
+        if not _ok(prob.problem) or prob.gamma.value is None:
+            return None
+        return float(prob.gamma.value), prob.R.value, prob.S.value
+
+    first = once(Ms)
+    if rebalance and n > 0 and first is not None:
+        try:
+            T2 = balancing_transform(first[1], first[2])
+        except la.LinAlgError:
+            T2 = None
+        if T2 is not None and np.all(np.isfinite(T2)):
+            Ms2, sc2 = scale_plant(M0, T=sc.T @ T2, w0=sc.w0)
+            second = once(Ms2)
+            if second is not None:
+                return (*second, Ms2, sc2)
+    if first is None:
+        raise InfeasibleError(
+            f"H-infinity LMIs infeasible or unsolved ({solver}); "
+            "check that (A, B2) is stabilizable and (C2, A) detectable"
+        )
+    return (*first, Ms, sc)
+
+
+def _well_conditioned(Ms, n, level, R, S, solver, options, eps, bound, timings, info):
+    """At a backed-off level, the (R, S) with the largest common margin on the LMIs."""
+    t0 = time.perf_counter()
+    d1 = _stage1_data(Ms)
+    prob = _stage1(n, d1["m1"], d1["m2"], True, bound is not None)
+    _set_stage1(prob, d1, eps, bound)
+    prob.gamma.value = level
+    timings["build"] += time.perf_counter() - t0
+    try:
+        timings["solve"] += _solve(prob.problem, solver, options)
+    except SolverError:
+        return R, S
+    if _ok(prob.problem) and prob.R.value is not None and prob.t.value > 0:
+        info["margin"] = float(prob.t.value)
+        return prob.R.value, prob.S.value
+    return R, S
+
+
+def _reconstruct(Ms, R, S, level, solver, options, eps, timings):
+    """Stage 2: controller variables from the bounded-real LMI at a fixed level."""
+    t0 = time.perf_counter()
+    prob2 = None
+    for attempt in range(6):
+        d2 = _stage2_data(Ms, R, S, level)
+        prob2 = _stage2(d2["mk"], *d2["shape"])
+        prob2.Phi.value = d2["Phi"]
+        prob2.psi.value = d2["psi"]
+        prob2.eps.value = eps * 1e-2
+        timings["reconstruct"] += time.perf_counter() - t0
+        try:
+            timings["solve"] += _solve(prob2.problem, solver, options)
+        except SolverError:
+            pass
+        t0 = time.perf_counter()
+        if _ok(prob2.problem) and prob2.Theta.value is not None:
+            return prob2.Theta.value, level
+        level *= 1.0 + max(1e-6, 10.0 ** (attempt - 6))
+    raise SynthesisError(f"controller reconstruction failed ({solver}: {prob2.problem.status})")
