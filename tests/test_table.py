@@ -1,0 +1,490 @@
+"""HDF5 schedule table, format version 1 (lpv_hinf.implement.table, docs/schedule_table.md)."""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import scipy.signal
+
+import lpv_hinf.implement.table as table_mod
+from lpv_hinf.errors import TableFormatError
+from lpv_hinf.implement.table import (
+    FORMAT,
+    ScheduleTable,
+    grid_shape,
+    read_table,
+    validate_table,
+    write_table,
+)
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "schedule_table.md"
+
+FIXED = {
+    "motor_inertia": 9.679e-3,
+    "gear_ratio": 237.38,
+    "damping": 2006.6,
+    "motor_friction": 9.842e-3,
+    "link_friction": 11.09,
+    "torque_constant": 1.053589,
+    "current_limit": 20.0,
+}
+JL = np.array([928.2, 1547.0, 2475.2])
+K = np.array([1.69e6, 2.05e6, 2.41e6, 2.77e6])
+FAILED = (2, 0)  # the one failed point of the gridded fixture
+
+
+def _plant(jl: np.ndarray, k: np.ndarray) -> dict:
+    plant = dict(FIXED)
+    plant["link_inertia"], plant["stiffness"] = np.meshgrid(jl, k, indexing="ij")
+    return plant
+
+
+def _sos(shape: tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
+    """Two stable sections per point: a complex pair and a real pair."""
+    r = 0.5 + 0.4 * rng.random(shape)
+    th = 0.3 * rng.random(shape)
+    sec0 = np.stack([1 + rng.random(shape), rng.random(shape), rng.random(shape),
+                     np.ones(shape), -2 * r * np.cos(th), r**2], axis=-1)  # fmt: skip
+    p1, p2 = 0.9 * rng.random(shape), -0.5 * rng.random(shape)
+    sec1 = np.stack([np.ones(shape), rng.random(shape), np.zeros(shape),
+                     np.ones(shape), -(p1 + p2), p1 * p2], axis=-1)  # fmt: skip
+    return np.stack([sec0, sec1], axis=-2)
+
+
+def make_gridded() -> ScheduleTable:
+    rng = np.random.default_rng(0)
+    shape = (JL.size, K.size)
+    vel, pos = _sos(shape, rng), _sos(shape, rng)
+    vel[FAILED] = np.nan  # a failed point may hold NaN coefficients
+    pos[FAILED] = np.nan
+    status = np.zeros(shape, np.int8)
+    status[FAILED] = 1
+    reason = np.full(shape, "", dtype=object)
+    reason[FAILED] = "LMI infeasible at every level (CLARABEL)"
+    gamma = rng.random(shape) + 1.0
+    gamma[FAILED] = np.nan
+    return ScheduleTable(
+        sample_time=5e-4,
+        method="gridded",
+        parameter_names=("link_inertia", "stiffness"),
+        axes={"link_inertia": JL.copy(), "stiffness": K.copy()},
+        plant=_plant(JL, K),
+        velocity_sos=vel,
+        position_sos=pos,
+        velocity_ss=None,
+        position_ss=None,
+        vertex_coordinates=None,
+        point_data={"velocity/gamma": gamma, "velocity/gamma_opt": gamma / 1.15,
+                    "position/gamma": gamma * 2},  # fmt: skip
+        status=status,
+        status_reason=reason.astype(str),
+        verification={"stable": status == 0, "zeta_min": rng.random(shape),
+                      "note": np.full(shape, "ok")},  # fmt: skip
+        verification_attrs={"zeta_threshold": 0.3, "refine": 4, "strict": True, "solver": "CLARABEL"},
+        provenance={"created_by": "lpv_hinf 0.1.0", "solver": "CLARABEL",
+                    "specs": '{"rise_time": 0.112}', "grid_file": 'name = "paper"\n',
+                    "weights": "zero-preserving"},  # fmt: skip
+    )
+
+
+def make_polytopic() -> ScheduleTable:
+    rng = np.random.default_rng(1)
+    jl, k = JL, K[:2]
+    nx, lead = 3, (2, 2)
+
+    def ss():
+        return {"A": 0.5 * rng.random(lead + (nx, nx)), "B": rng.random(lead + (nx, 1)),
+                "C": rng.random(lead + (1, nx)), "D": rng.random(lead + (1, 1))}  # fmt: skip
+
+    return ScheduleTable.polytopic(
+        sample_time=1e-3,
+        parameter_names=("link_inertia", "stiffness"),
+        axes={"link_inertia": jl, "stiffness": k},
+        plant=_plant(jl, k),
+        velocity_ss=ss(),
+        position_ss=ss(),
+        vertex_coordinates="multilinear in (1/link_inertia, stiffness)",
+        point_data={"velocity/gamma": rng.random((3, 2))},
+        provenance={"solver": "SCS"},
+    )
+
+
+def assert_tables_equal(a: ScheduleTable, b: ScheduleTable) -> None:
+    assert a.sample_time == b.sample_time
+    assert a.method == b.method
+    assert a.parameter_names == b.parameter_names
+    assert a.vertex_coordinates == b.vertex_coordinates
+    assert a.provenance == b.provenance
+    assert a.verification_attrs == b.verification_attrs
+    for d1, d2 in [(a.axes, b.axes), (a.plant, b.plant), (a.point_data, b.point_data),
+                   (a.verification, b.verification)]:  # fmt: skip
+        assert d1.keys() == d2.keys()
+        for key in d1:
+            np.testing.assert_array_equal(d1[key], d2[key], err_msg=key)
+    for name in ("velocity_sos", "position_sos"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert (x is None) == (y is None)
+        if x is not None:
+            np.testing.assert_array_equal(x, y)
+    for name in ("velocity_ss", "position_ss"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert (x is None) == (y is None)
+        if x is not None:
+            assert x.keys() == y.keys()
+            for key in x:
+                np.testing.assert_array_equal(x[key], y[key])
+    np.testing.assert_array_equal(a.status, b.status)
+    np.testing.assert_array_equal(a.status_reason, b.status_reason)
+
+
+@pytest.fixture
+def gridded_file(tmp_path: Path) -> Path:
+    path = tmp_path / "table.h5"
+    write_table(path, make_gridded())
+    return path
+
+
+def raises(text: str):
+    """``pytest.raises(TableFormatError)`` whose message contains ``text`` literally."""
+    return pytest.raises(TableFormatError, match=re.escape(text))
+
+
+def edit(path: Path, change) -> None:
+    with h5py.File(path, "r+") as f:
+        change(f)
+
+
+def replace_dataset(f: h5py.File, name: str, data) -> None:
+    del f[name]
+    f.create_dataset(name, data=data)
+
+
+# ------------------------------------------------------------------ round trips
+
+
+def test_gridded_round_trip_preserves_every_field(gridded_file: Path) -> None:
+    t = make_gridded()
+    back = read_table(gridded_file)
+    assert_tables_equal(t, back)
+    assert grid_shape(back) == (3, 4)
+    assert back.velocity_sos.shape == (3, 4, 2, 6)
+    assert back.status.dtype == np.int8
+    assert isinstance(back.plant["gear_ratio"], float)
+    assert np.isnan(back.velocity_sos[FAILED]).all()
+    assert back.status_reason[FAILED].startswith("LMI infeasible")
+
+
+def test_polytopic_round_trip(tmp_path: Path) -> None:
+    t = make_polytopic()
+    path = tmp_path / "poly.h5"
+    write_table(path, t)
+    back = read_table(path)
+    assert_tables_equal(t, back)
+    assert back.velocity_ss["A"].shape == (2, 2, 3, 3)
+    assert back.provenance["created_by"].startswith("lpv_hinf ")
+    assert grid_shape(back) == (3, 2)
+    with h5py.File(path, "r") as f:
+        assert f["velocity/ss"].attrs["vertex_coordinates"] == t.vertex_coordinates
+
+
+def test_root_attributes_follow_design(gridded_file: Path) -> None:
+    with h5py.File(gridded_file, "r") as f:
+        a = f.attrs
+        assert a["format"] == "lpv-hinf-schedule"
+        assert a["format_version"] == 1 and np.issubdtype(a["format_version"].dtype, np.integer)
+        assert a["sample_time"] == 5e-4
+        assert a["method"] == "gridded"
+        assert list(a["parameter_names"]) == ["link_inertia", "stiffness"]
+        assert a["created_by"] == "lpv_hinf 0.1.0"
+        assert a["weights"] == "zero-preserving"
+        assert f["axes/stiffness"].dtype == np.float64
+        assert f["plant/damping"].shape == ()
+        assert f["plant/stiffness"].shape == (3, 4)
+        assert f["status"].dtype == np.int8
+        assert f["velocity/gamma"].shape == (3, 4)
+
+
+def test_extra_content_is_ignored(gridded_file: Path) -> None:
+    def add(f):
+        f.attrs["extra_number"] = 3.0
+        f.create_group("extra").create_dataset("x", data=[1, 2])
+        f["velocity"].create_group("notes")
+
+    edit(gridded_file, add)
+    back = read_table(gridded_file)
+    assert "extra_number" not in back.provenance
+    assert_tables_equal(make_gridded(), back)
+
+
+# ------------------------------------------------------------------ atomic write
+
+
+def test_failure_mid_write_leaves_existing_file_and_no_temp(gridded_file: Path, monkeypatch) -> None:
+    before = gridded_file.read_bytes()
+    real = table_mod._write_contents
+
+    def crash(f, table):
+        real(f, table)  # the temp file is fully written ...
+        assert any(p.name.endswith(".tmp") for p in gridded_file.parent.iterdir())
+        raise RuntimeError("disk full")  # ... and then the write fails
+
+    monkeypatch.setattr(table_mod, "_write_contents", crash)
+    with pytest.raises(RuntimeError, match="disk full"):
+        write_table(gridded_file, make_polytopic())
+    assert gridded_file.read_bytes() == before
+    assert sorted(p.name for p in gridded_file.parent.iterdir()) == ["table.h5"]
+    assert read_table(gridded_file).method == "gridded"
+
+
+def test_failure_in_replace_leaves_no_temp(gridded_file: Path, monkeypatch) -> None:
+    before = gridded_file.read_bytes()
+
+    def boom(src, dst):
+        raise OSError("rename failed")
+
+    monkeypatch.setattr(table_mod.os, "replace", boom)
+    with pytest.raises(OSError, match="rename failed"):
+        write_table(gridded_file, make_polytopic())
+    monkeypatch.undo()
+    assert gridded_file.read_bytes() == before
+    assert sorted(p.name for p in gridded_file.parent.iterdir()) == ["table.h5"]
+
+
+def test_invalid_table_is_not_written(tmp_path: Path) -> None:
+    t = make_gridded()
+    t.velocity_sos[0, 0, 0, 5] = 1.5
+    path = tmp_path / "bad.h5"
+    with pytest.raises(TableFormatError, match=r"refusing to write .*bad\.h5: ") as err:
+        write_table(path, t)
+    assert "/velocity/sos[0, 0] section 0 is unstable" in str(err.value)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_write_replaces_existing_file_with_normal_permissions(gridded_file: Path) -> None:
+    write_table(gridded_file, make_polytopic())
+    assert read_table(gridded_file).method == "polytopic"
+    umask = os.umask(0)
+    os.umask(umask)
+    assert gridded_file.stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+# ------------------------------------------------------------------ schema failures
+
+
+def test_truncated_file(gridded_file: Path) -> None:
+    data = gridded_file.read_bytes()
+    gridded_file.write_bytes(data[: len(data) // 2])
+    with pytest.raises(TableFormatError, match="truncated"):
+        read_table(gridded_file)
+
+
+def test_not_an_hdf5_file_and_missing_file(tmp_path: Path) -> None:
+    text = tmp_path / "table.h5"
+    text.write_text("hello")
+    with pytest.raises(TableFormatError, match="not an HDF5 file"):
+        read_table(text)
+    with pytest.raises(TableFormatError, match="no such file"):
+        read_table(tmp_path / "missing.h5")
+
+
+def test_wrong_format_string(gridded_file: Path) -> None:
+    edit(gridded_file, lambda f: f.attrs.__setitem__("format", "x"))
+    with raises("format is 'x', expected 'lpv-hinf-schedule'"):
+        read_table(gridded_file)
+
+
+def test_unknown_format_version(gridded_file: Path) -> None:
+    edit(gridded_file, lambda f: f.attrs.__setitem__("format_version", np.int64(2)))
+    with raises("format_version 2 not supported (this reader knows 1)"):
+        read_table(gridded_file)
+
+
+def test_message_starts_with_the_path(gridded_file: Path) -> None:
+    edit(gridded_file, lambda f: f.attrs.__setitem__("format", "x"))
+    with pytest.raises(TableFormatError) as err:
+        read_table(gridded_file)
+    assert str(err.value).startswith(f"{gridded_file}: ")
+
+
+def test_nan_coefficient_at_an_ok_point(gridded_file: Path) -> None:
+    edit(gridded_file, lambda f: f["velocity/sos"].__setitem__((1, 2, 0, 1), np.nan))
+    with raises("/velocity/sos[1, 2] contains NaN"):
+        read_table(gridded_file)
+
+
+def test_nan_is_allowed_at_a_failed_point_only(gridded_file: Path) -> None:
+    # make_gridded() already has NaN at FAILED; marking it ok must be rejected
+    edit(gridded_file, lambda f: f["status"].__setitem__(FAILED, 0))
+    with raises("/velocity/sos[2, 0] contains NaN"):
+        read_table(gridded_file)
+
+
+def test_a0_not_one(gridded_file: Path) -> None:
+    edit(gridded_file, lambda f: f["position/sos"].__setitem__((0, 3, 1, 3), 2.0))
+    with raises("/position/sos[0, 3] section 1 has a0 != 1"):
+        read_table(gridded_file)
+
+
+def test_unstable_section(gridded_file: Path) -> None:
+    # a1 = -2.1, a2 = 0.9: |a1| >= 1 + a2, a real pole outside the unit circle
+    edit(gridded_file, lambda f: f["velocity/sos"].__setitem__((1, 3, 1, slice(4, 6)), [-2.1, 0.9]))
+    with raises("/velocity/sos[1, 3] section 1 is unstable"):
+        read_table(gridded_file)
+
+
+def test_unstable_section_complex_pair(gridded_file: Path) -> None:
+    edit(gridded_file, lambda f: f["velocity/sos"].__setitem__((0, 1, 0, 5), 1.0))  # |a2| = 1
+    with pytest.raises(TableFormatError, match=r"/velocity/sos\[0, 1\] section 0 is unstable .*\|a2\| >= 1"):
+        read_table(gridded_file)
+
+
+def test_axis_not_strictly_increasing(gridded_file: Path) -> None:
+    edit(gridded_file, lambda f: replace_dataset(f, "axes/stiffness", K[[0, 2, 1, 3]]))
+    with pytest.raises(TableFormatError, match="/axes/stiffness is not strictly increasing"):
+        read_table(gridded_file)
+
+
+def test_wrong_sos_shape(gridded_file: Path) -> None:
+    edit(gridded_file, lambda f: replace_dataset(f, "velocity/sos", np.zeros((3, 4, 2, 5))))
+    with raises("/velocity/sos has shape (3, 4, 2, 5), expected grid shape (3, 4) + (n, 6)"):
+        read_table(gridded_file)
+
+
+def test_missing_sos(gridded_file: Path) -> None:
+    edit(gridded_file, lambda f: f["position"].__delitem__("sos"))
+    with raises("/position/sos missing"):
+        read_table(gridded_file)
+
+
+def test_missing_plant_parameter(gridded_file: Path) -> None:
+    edit(gridded_file, lambda f: f["plant"].__delitem__("damping"))
+    with pytest.raises(TableFormatError, match="/plant/damping missing"):
+        read_table(gridded_file)
+
+
+def test_plant_array_of_wrong_shape(gridded_file: Path) -> None:
+    edit(gridded_file, lambda f: replace_dataset(f, "plant/motor_friction", np.full((4, 3), 0.01)))
+    with raises(
+        "/plant/motor_friction has shape (4, 3), expected () (fixed) or the grid shape (3, 4)"
+    ):
+        read_table(gridded_file)
+
+
+def test_plant_must_match_scheduling_axis(gridded_file: Path) -> None:
+    edit(gridded_file, lambda f: f["plant/stiffness"].__setitem__((1, 2), 1.0))
+    with raises("/plant/stiffness[1, 2] = 1.0 differs from /axes/stiffness[2]"):
+        read_table(gridded_file)
+
+
+def test_non_physical_plant_value(gridded_file: Path) -> None:
+    edit(gridded_file, lambda f: replace_dataset(f, "plant/gear_ratio", -1.0))
+    with raises("/plant/gear_ratio must be > 0, got -1.0"):
+        read_table(gridded_file)
+
+
+def test_non_finite_sample_time(gridded_file: Path) -> None:
+    edit(gridded_file, lambda f: f.attrs.__setitem__("sample_time", np.nan))
+    with pytest.raises(TableFormatError, match="sample_time must be a finite number > 0"):
+        read_table(gridded_file)
+
+
+def test_unknown_method(gridded_file: Path) -> None:
+    edit(gridded_file, lambda f: f.attrs.__setitem__("method", "magic"))
+    with pytest.raises(TableFormatError, match="method is 'magic', expected 'gridded' or 'polytopic'"):
+        read_table(gridded_file)
+
+
+def test_failed_point_needs_a_reason(gridded_file: Path) -> None:
+    edit(gridded_file, lambda f: f["status_reason"].__setitem__(FAILED, ""))
+    with raises("/status_reason[2, 0] is empty but /status[2, 0] = 1"):
+        read_table(gridded_file)
+
+
+def test_status_values(gridded_file: Path) -> None:
+    edit(gridded_file, lambda f: f["status"].__setitem__((0, 0), 3))
+    with raises("/status[0, 0] = 3, expected 0 (ok) or 1 (failed)"):
+        read_table(gridded_file)
+
+
+def test_polytopic_vertex_shape_and_coordinates(tmp_path: Path) -> None:
+    t = make_polytopic()
+    t.velocity_ss["B"] = t.velocity_ss["B"][0]
+    with raises("/velocity/ss/B has shape (2, 3, 1), expected vertex shape (2, 2)"):
+        validate_table(t)
+    path = tmp_path / "poly.h5"
+    write_table(path, make_polytopic())
+    edit(path, lambda f: f["velocity/ss"].attrs.__delitem__("vertex_coordinates"))
+    with pytest.raises(TableFormatError, match="/velocity/ss attribute vertex_coordinates missing"):
+        read_table(path)
+
+
+def test_polytopic_vertices_must_be_finite() -> None:
+    t = make_polytopic()
+    t.position_ss["A"][1, 0, 0, 0] = np.inf
+    with raises("/position/ss/A[1, 0] contains inf"):
+        validate_table(t)
+
+
+def test_gridded_constructor_defaults() -> None:
+    t = make_gridded()
+    g = ScheduleTable.gridded(
+        sample_time=t.sample_time, parameter_names=t.parameter_names, axes=t.axes, plant=t.plant,
+        velocity_sos=np.where(np.isnan(t.velocity_sos), t.velocity_sos[0, 0], t.velocity_sos),
+        position_sos=t.position_sos,
+    )  # fmt: skip
+    assert g.status.shape == (3, 4) and not g.status.any()
+    assert g.provenance["created_by"].startswith("lpv_hinf")
+    with raises("/position/sos[2, 0] contains NaN"):
+        validate_table(g)
+
+
+# ------------------------------------------------------------------ the documented plain-h5py read
+
+
+def _doc_blocks() -> list[str]:
+    return re.findall(r"```python\n(.*?)```", DOC.read_text(), flags=re.S)
+
+
+def test_plain_h5py_read_following_the_doc(gridded_file: Path) -> None:
+    namespace: dict = {}
+    exec(next(b for b in _doc_blocks() if "def read_schedule" in b), namespace)
+    raw = namespace["read_schedule"](str(gridded_file))
+    t = make_gridded()
+    assert raw["parameter_names"] == list(t.parameter_names)
+    assert raw["sample_time"] == t.sample_time and raw["method"] == "gridded"
+    np.testing.assert_array_equal(raw["axes"]["stiffness"], K)
+    np.testing.assert_array_equal(raw["velocity_sos"], t.velocity_sos)
+    np.testing.assert_array_equal(raw["plant"]["link_inertia"], t.plant["link_inertia"])
+    assert raw["plant"]["damping"] == FIXED["damping"]
+    np.testing.assert_array_equal(raw["status"], t.status)
+    assert raw["status_reason"][FAILED] == t.status_reason[FAILED]
+    # the sos rows run as they are with scipy: the sections are stable, the response bounded
+    u = scipy.signal.sosfilt(raw["velocity_sos"][1, 2], np.ones(2000))
+    assert np.isfinite(u).all() and abs(u[-1] - u[-2]) < 1e-9
+
+
+def test_doc_names_every_dataset_the_writer_creates(gridded_file: Path, tmp_path: Path) -> None:
+    doc = DOC.read_text()
+    poly = tmp_path / "poly.h5"
+    write_table(poly, make_polytopic())
+    seen: set[str] = set()
+    for path in (gridded_file, poly):
+        with h5py.File(path, "r") as f:
+            seen.update(f.attrs)
+            f.visit(seen.add)
+    point_data = {"velocity/gamma", "velocity/gamma_opt", "position/gamma"}
+    verification = {f"verification/{n}" for n in ("stable", "zeta_min", "note")}
+    provenance = {"solver", "specs", "grid_file", "weights"}
+    for name in sorted(seen - point_data - verification - provenance):
+        name = name.replace("position/ss/", "velocity/ss/")  # documented once for both loops
+        group, _, leaf = name.partition("/")
+        if group in ("axes", "plant") and leaf:  # documented as /axes/<name>, /plant/<name>
+            assert f"`/{group}/<name>`" in doc and (group == "axes" or f"`{leaf}`" in doc), name
+        else:
+            assert f"`{name}`" in doc or f"`/{name}`" in doc, name
+    assert FORMAT in doc
