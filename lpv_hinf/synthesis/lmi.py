@@ -47,7 +47,7 @@ from .genplant import partition
 from .pole_region import PoleRegion, in_region
 from .scaling import PlantScaling, balancing_transform, scale_plant, unscale_controller
 
-__all__ = ["HinfLmiResult", "hinfsyn_lmi", "SOLVERS"]
+__all__ = ["HinfLmiResult", "hinfsyn_lmi", "lmi_gamma", "SOLVERS"]
 
 #: Conic solvers accepted by :func:`hinfsyn_lmi` (cvxpy names).
 SOLVERS: tuple[str, ...] = ("CLARABEL", "SCS", "CVXOPT")
@@ -539,6 +539,39 @@ def hinfsyn_lmi(
         timings=timings,
         info=info,
     )
+
+
+def lmi_gamma(
+    P: control.StateSpace,
+    nmeas: int,
+    ncon: int,
+    *,
+    solver: str = "CLARABEL",
+    solver_options: dict[str, Any] | None = None,
+    rebalance: bool = True,
+    eps: float = 1e-8,
+) -> tuple[float, dict[str, float]]:
+    """Only the optimum: ``gamma_opt`` from the projected LMIs (no controller).
+
+    Returns ``(gamma_opt, timings)``; raises like :func:`hinfsyn_lmi`.
+    """
+    solver = str(solver).upper()
+    if solver not in SOLVERS:
+        raise SolverError(f"unknown solver {solver!r}; choose one of {', '.join(SOLVERS)}")
+    options = dict(_DEFAULT_OPTIONS[solver])
+    options.update(solver_options or {})
+    P = control.ss(P)
+    Mfull = partition(P, nmeas, ncon)
+    for k, v in Mfull.items():
+        if not np.all(np.isfinite(v)):
+            raise SynthesisError(f"generalized plant matrix {k} contains NaN or inf")
+    timings = {"build": 0.0, "solve": 0.0, "reconstruct": 0.0}
+    M0 = {k: v for k, v in Mfull.items() if k != "D22"}
+    Ms, sc = scale_plant(M0)
+    t0 = time.perf_counter()
+    g, *_ = _projected(Ms, sc, M0, Ms["A"].shape[0], solver, options, eps, None, rebalance, timings)
+    timings["total"] = time.perf_counter() - t0
+    return float(g), timings
 
 
 def _set_stage1(prob: _Stage1, d: dict[str, np.ndarray], eps: float, bound: float) -> None:

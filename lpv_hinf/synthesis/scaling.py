@@ -43,7 +43,7 @@ def _freq_scale(A: np.ndarray) -> float:
     ev = ev[ev > 1e-12 * max(1.0, float(ev.max(initial=1.0)))]
     if ev.size == 0:
         return 1.0
-    return float(np.exp(0.5 * (np.log(ev.min()) + np.log(ev.max()))))
+    return float(np.exp(np.median(np.log(ev))))
 
 
 def scale_plant(

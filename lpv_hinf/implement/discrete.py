@@ -1,0 +1,180 @@
+"""Discretization of controllers and second-order sections (scipy's ``sos`` layout).
+
+* :func:`discretize` - Tustin (bilinear) transform prewarped at the loop
+  crossover, which maps the continuous frequency response exactly at that
+  frequency and so keeps the phase margin there (the paper's Sec. 3 rule).
+* :func:`to_sos` - a fixed number of biquads in scipy's convention (each row
+  ``b0 b1 b2 1 a1 a2``, overall gain in the first section), with sections
+  ordered by a rule that does not jump when the poles move a little: by the
+  equivalent continuous natural frequency of each section's poles, slowest
+  first, and padded with identity sections.  The same number and order of
+  sections at every grid point is what makes coefficient interpolation
+  meaningful (DESIGN.md, numerical advice).
+* :func:`sos_stable` - the biquad stability triangle ``|a2| < 1``,
+  ``|a1| < 1 + a2``.
+
+Default sample time: 0.5 ms (:data:`DEFAULT_SAMPLE_TIME`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import control
+import numpy as np
+import scipy.signal as sig
+
+from ..errors import LpvHinfError
+
+__all__ = [
+    "DEFAULT_SAMPLE_TIME",
+    "discretize",
+    "discretize_zpk",
+    "zpk_to_sos",
+    "to_sos",
+    "sos_ss",
+    "sos_to_tf",
+    "sos_stable",
+    "sos_response",
+    "IDENTITY_SECTION",
+]
+
+DEFAULT_SAMPLE_TIME = 5e-4
+IDENTITY_SECTION = np.array([1.0, 0.0, 0.0, 1.0, 0.0, 0.0])
+
+
+def discretize_zpk(
+    z: np.ndarray, p: np.ndarray, k: float, Ts: float, *, prewarp: float | None = None
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Tustin map of a continuous zero-pole-gain model, root by root.
+
+    ``s = (2/T') (z - 1)/(z + 1)`` with ``T' = 2 tan(w_p Ts / 2) / w_p`` when
+    prewarped at ``w_p`` (``T' = Ts`` otherwise).  Each root ``a`` maps to
+    ``(1 + a T'/2) / (1 - a T'/2)``; zeros at infinity map to ``z = -1``.  No
+    polynomial is formed, so slow and lightly damped roots (and the
+    integrator, ``s = 0 -> z = 1``) are mapped exactly.
+    """
+    if not (math.isfinite(Ts) and Ts > 0):
+        raise LpvHinfError(f"sample_time must be a positive number of seconds, got {Ts!r}")
+    if prewarp is not None and not (0 < prewarp < math.pi / Ts):
+        raise LpvHinfError(
+            f"prewarp frequency {prewarp:.4g} rad/s must be in (0, pi/Ts = {math.pi / Ts:.4g})"
+        )
+    T = Ts if prewarp is None else 2.0 * math.tan(prewarp * Ts / 2.0) / prewarp
+    c = 2.0 / T
+    z = np.asarray(z, dtype=complex)
+    p = np.asarray(p, dtype=complex)
+    if z.size > p.size:
+        raise LpvHinfError("cannot discretize an improper controller")
+    zd = (c + z) / (c - z)
+    pd = (c + p) / (c - p)
+    zd = np.concatenate([zd, -np.ones(p.size - z.size)])
+    kd = k * np.real(np.prod(c - z) / np.prod(c - p)) if (z.size or p.size) else k
+    return zd, pd, float(kd)
+
+
+def discretize(K: control.LTI, Ts: float, *, prewarp: float | None = None) -> np.ndarray:
+    """Tustin discretization of ``K`` at ``Ts`` prewarped at ``prewarp``, as second-order sections.
+
+    Returns the sos array (see :func:`to_sos`); use :func:`sos_ss` to get a
+    state-space model for analysis.
+    """
+    from ..synthesis.reduce import zpk
+
+    z, p, k = zpk(K)
+    zd, pd, kd = discretize_zpk(z, p, k, Ts, prewarp=prewarp)
+    return zpk_to_sos(zd, pd, kd, Ts)
+
+
+def _section_key(poles: np.ndarray, Ts: float) -> float:
+    s = np.log(np.where(np.abs(poles) > 0, poles, 1e-300).astype(complex)) / Ts
+    return float(np.min(np.abs(s))) if s.size else math.inf
+
+
+def zpk_to_sos(z: np.ndarray, p: np.ndarray, k: float, Ts: float, *, n_sections: int | None = None) -> np.ndarray:
+    """Second-order sections of a discrete zero-pole-gain model.
+
+    Poles are paired with the nearest zeros (scipy's ``pairing="nearest"``),
+    sections are ordered by the equivalent continuous natural frequency of
+    their poles (slowest first), the gain is folded into the first section's
+    numerator, and identity sections pad the result to ``n_sections``.
+
+    Returns
+    -------
+    ndarray (n_sections, 6)
+        scipy ``sos`` layout ``b0 b1 b2 1 a1 a2``.
+    """
+    z = np.asarray(z, dtype=complex)
+    p = np.asarray(p, dtype=complex)
+    if p.size == 0 and z.size == 0:
+        out = IDENTITY_SECTION[None, :].copy()
+        out[0, 0] = k
+    else:
+        sos = sig.zpk2sos(z, p, k, pairing="nearest")
+        gain = 1.0
+        rows = []
+        for r in sos:
+            nz = np.nonzero(np.abs(r[:3]) > 0)[0]
+            g = r[nz[0]] if nz.size else 1.0
+            gain *= g
+            rows.append(np.concatenate([r[:3] / g, r[3:]]))
+        keys = [_section_key(np.roots(r[3:]) if np.any(r[4:] != 0) else np.zeros(0), Ts) for r in rows]
+        order = np.argsort(keys, kind="stable")
+        out = np.array([rows[i] for i in order])
+        out[0, :3] *= gain
+    if n_sections is not None:
+        if out.shape[0] > n_sections:
+            raise LpvHinfError(f"controller needs {out.shape[0]} sections, only {n_sections} allowed")
+        pad = np.repeat(IDENTITY_SECTION[None, :], n_sections - out.shape[0], axis=0)
+        out = np.vstack([out, pad])
+    return out
+
+
+def to_sos(Kd: control.LTI, *, n_sections: int | None = None) -> np.ndarray:
+    """Second-order sections of a discrete SISO controller given as an LTI object."""
+    Kt = control.ss(Kd)
+    if not Kt.isdtime():
+        raise LpvHinfError("to_sos needs a discrete-time controller")
+    z = Kt.zeros()
+    p = Kt.poles()
+    # gain: match the value at a point away from the roots
+    x = complex(0.3, 0.7)
+    val = complex(np.asarray(Kt(x)).reshape(()))
+    ratio = np.prod(x - z) / np.prod(x - p)
+    k = float(np.real(val / ratio))
+    return zpk_to_sos(z, p, k, float(Kt.dt), n_sections=n_sections)
+
+
+def sos_ss(sos: np.ndarray, Ts: float) -> control.StateSpace:
+    """State-space model of an sos cascade (one section after the other), exact in the roots."""
+    sys = None
+    for r in np.asarray(sos, float):
+        sec = control.ss(control.tf(r[:3], r[3:], Ts))
+        sys = sec if sys is None else control.series(sys, sec)
+    return sys
+
+
+def sos_to_tf(sos: np.ndarray, Ts: float) -> control.TransferFunction:
+    """The discrete transfer function of an sos array."""
+    b, a = sig.sos2tf(np.asarray(sos, float))
+    return control.tf(b, a, Ts)
+
+
+def sos_stable(sos: np.ndarray, *, allow_integrator: bool = True, tol: float = 1e-12) -> bool:
+    """Biquad stability triangle for every section (an integrator pole z = 1 allowed if asked)."""
+    a1 = np.asarray(sos)[..., 4]
+    a2 = np.asarray(sos)[..., 5]
+    strict = (np.abs(a2) < 1) & (np.abs(a1) < 1 + a2)
+    if not allow_integrator:
+        return bool(np.all(strict))
+    # a pole at z = 1: 1 + a1 + a2 == 0; allow it when the other pole is inside
+    at_one = np.abs(1 + a1 + a2) <= tol * (1 + np.abs(a1) + np.abs(a2))
+    other = a2  # product of the roots of z^2 + a1 z + a2 is a2, so the other root is a2
+    ok_one = at_one & (np.abs(other) < 1)
+    return bool(np.all(strict | ok_one))
+
+
+def sos_response(sos: np.ndarray, Ts: float, w: np.ndarray) -> np.ndarray:
+    """Frequency response of an sos array at ``w`` [rad/s]."""
+    _, h = sig.sosfreqz(np.asarray(sos, float), worN=np.asarray(w) * Ts)
+    return h

@@ -1,0 +1,525 @@
+"""H-infinity weighting functions built from time-domain specifications.
+
+Two families, both derived from :class:`~lpv_hinf.synthesis.specs.TimeSpecs`
+and the plant rather than by trial and error:
+
+* :func:`standard_weights` - the usual mixed-sensitivity pair of the paper's
+  eq. (4)-(11): a Butterworth-shaped ``W_S`` whose corner follows from eq. (8),
+  the low-frequency pole ``lambda`` of eq. (10) in place of the integrator,
+  and the constant ``W_T`` of eq. (11).
+* :func:`zero_preserving_weights` - the plant-zero-preserving pair of eq.
+  (15)-(21): the target ``T*`` carries the plant numerator, ``S* = 1 - T*``,
+  ``W_S* = s / (s + lambda) / S*`` and ``W_T* = 1 / T*``.  Two documented
+  extensions (both optional; :func:`paper_zero_preserving_choices` switches
+  them off) fix the weakness measured on the paper's own design (DESIGN.md,
+  "Two findings"): an input-disturbance channel with a high-pass weight (the
+  four-block problem; it makes the plant's resonance and its slow
+  rigid-body pole visible, so the controller can no longer cancel them), and
+  a slow pole-zero pair ("dipole") in ``T*`` that raises the low-frequency
+  loop gain for load rejection while keeping the reference step within its
+  overshoot and settling bands.
+
+Every weight is checked stable, proper and minimum phase (:func:`check_weight`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import control
+import numpy as np
+
+from ..analysis.norms import hinf_norm
+from ..errors import WeightError
+from .genplant import GeneralizedPlant, mixed_sensitivity_plant
+from .specs import TimeSpecs, second_order_step_times, second_order_target
+
+__all__ = [
+    "WeightSet",
+    "minimum_phase",
+    "zpk_ss",
+    "StandardChoices",
+    "ZeroPreservingChoices",
+    "paper_zero_preserving_choices",
+    "standard_weights",
+    "zero_preserving_weights",
+    "check_weight",
+]
+
+
+def _tf(num: Any, den: Any) -> control.TransferFunction:
+    return control.tf(np.atleast_1d(np.asarray(num, float)), np.atleast_1d(np.asarray(den, float)))
+
+
+def _trim(p: np.ndarray, rel: float = 1e-12) -> np.ndarray:
+    p = np.atleast_1d(np.asarray(p, float))
+    nz = np.nonzero(np.abs(p) > rel * np.max(np.abs(p), initial=0.0))[0]
+    return p[nz[0] :] if nz.size else np.zeros(1)
+
+
+def minimum_phase(poly: np.ndarray) -> tuple[np.ndarray, int]:
+    """Mirror the right-half-plane roots of a polynomial into the left half-plane.
+
+    ``|p(jw)|`` is unchanged (the removed factor is all-pass), and a weight
+    enters the H-infinity norm only through its magnitude, so a target whose
+    numerator has right-half-plane roots still gives a valid, stable,
+    minimum-phase weight.  Returns the new polynomial and how many roots moved.
+    """
+    p = _trim(poly)
+    if p.size <= 1:
+        return p, 0
+    r = np.roots(p)
+    bad = r.real > 0
+    if not np.any(bad):
+        return p, 0
+    r = np.where(bad, -r.real + 1j * r.imag, r)
+    return p[0] * np.real(np.poly(r)), int(np.sum(bad))
+
+
+def check_weight(W: control.TransferFunction | float | None, name: str, *, allow_improper: bool = False) -> None:
+    """Raise :class:`WeightError` unless ``W`` is stable, proper and minimum phase.
+
+    A pole or zero is accepted on the stable side only (``Re < 0``); the
+    message names the weight and the offending roots.
+    """
+    if W is None or isinstance(W, (int, float)):
+        if W is not None and (not math.isfinite(W) or W <= 0):
+            raise WeightError(f"{name} must be a positive finite gain, got {W!r}")
+        return
+    W = control.tf(W)
+    num = _trim(W.num[0][0])
+    den = _trim(W.den[0][0])
+    if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
+        raise WeightError(f"{name} has non-finite coefficients")
+    if len(num) > len(den) and not allow_improper:
+        raise WeightError(f"{name} is improper (numerator degree {len(num) - 1} > denominator degree {len(den) - 1})")
+    p = np.roots(den)
+    z = np.roots(num)
+    if np.any(p.real >= 0):
+        raise WeightError(f"{name} is unstable: poles {np.round(p[p.real >= 0], 6).tolist()}")
+    if np.any(z.real >= 0):
+        raise WeightError(f"{name} is not minimum phase: zeros {np.round(z[z.real >= 0], 6).tolist()}")
+
+
+@dataclass(frozen=True)
+class WeightSet:
+    """A complete set of weights for one loop.
+
+    Attributes
+    ----------
+    family : str
+        ``"standard"`` or ``"zero-preserving"``.
+    WS, WT : TransferFunction
+        Weights on the error ``e`` and on the output ``y`` (the realizable
+        versions used in the generalized plant).
+    WU : float or TransferFunction or None
+        Control weight.
+    Wd : TransferFunction or None
+        Input-disturbance weight (four-block problem), or None.
+    S_target, T_target : TransferFunction
+        The sensitivity and complementary sensitivity the weights mirror (for
+        figures: ``|S| <= |1/WS|`` and ``|T| <= |1/WT|``).
+    params : dict
+        Every number used to build them (goes into design.json).
+    """
+
+    family: str
+    WS: control.TransferFunction
+    WT: control.TransferFunction | None
+    WU: float | control.TransferFunction | None
+    Wd: control.TransferFunction | None
+    S_target: control.TransferFunction
+    T_target: control.TransferFunction
+    params: dict[str, Any] = field(default_factory=dict)
+
+    def generalized_plant(self, G: control.LTI) -> GeneralizedPlant:
+        """The generalized plant of these weights around the SISO plant ``G``."""
+        return mixed_sensitivity_plant(G, self.WS, self.WT, self.WU, self.Wd)
+
+
+# ---------------------------------------------------------------------------
+# Standard weights, eq. (4)-(11)
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StandardChoices:
+    """Free choices of the standard weights (defaults documented in docs/weights.md).
+
+    ``lambda_ratio``: the low-frequency pole of eq. (10) as a fraction of the
+    target natural frequency; ``order`` is ``nu + p`` of eq. (10).
+    """
+
+    lambda_ratio: float = 1e-3
+    order: int = 1
+
+
+def standard_weights(
+    specs: TimeSpecs, *, choices: StandardChoices = StandardChoices()
+) -> WeightSet:
+    """Standard mixed-sensitivity weights, eq. (4)-(11), from time specs.
+
+    The second-order target of eq. (16)-(17) (``omega_n``, ``zeta`` from the
+    specs) fixes the free parameters:
+
+    * ``a = 2 zeta / omega_n`` so that ``W_S^-1 ~ a s`` matches the target ``S``
+      at low frequency (eq. 5);
+    * ``S_p0 = ||S_target||_inf`` and ``T_p0 = ||T_target||_inf`` (eq. 6, 9);
+    * ``omega_1 = omega_2 = S_p0 / a``, the corner where ``a s`` reaches
+      ``S_p0``, which satisfies eq. (7)-(8) identically;
+    * ``lambda = lambda_ratio * omega_n`` replaces the pole at the origin (eq. 10).
+
+    Returns
+    -------
+    WeightSet
+        ``WS = W_S,supp`` (eq. 10) and ``WT = W_T,supp = 1/T_p0`` (eq. 11).
+    """
+    wn, zeta = second_order_target(specs)
+    T_t = _tf([wn**2], [1, 2 * zeta * wn, wn**2])
+    S_t = _tf([1, 2 * zeta * wn, 0], [1, 2 * zeta * wn, wn**2])
+    Sp0 = hinf_norm(control.ss(S_t))[0]
+    Tp0 = max(1.0, hinf_norm(control.ss(T_t))[0])
+    a = 2 * zeta / wn
+    w2 = Sp0 / a
+    w1 = w2
+    lam = choices.lambda_ratio * wn
+    if lam <= 0 or not math.isfinite(lam):
+        raise WeightError(f"lambda must be a positive frequency, got {lam!r}")
+    k = choices.order
+    # W_S = (1 + 1.414 s/w2 + s^2/w2^2) / (a s (1 + s/w1)); times s^k/(s+lam)^k
+    num = np.array([1 / w2**2, math.sqrt(2) / w2, 1.0])
+    den = np.polymul([a / w1, a], [1.0])  # a (1 + s/w1), the s is cancelled by s^k
+    sk1 = np.array([1.0, 0.0]) if k > 1 else np.array([1.0])
+    for _ in range(k - 2):
+        sk1 = np.polymul(sk1, [1.0, 0.0])
+    num = np.polymul(num, sk1)
+    for _ in range(k):
+        den = np.polymul(den, [1.0, lam])
+    WS = _tf(num, den)
+    WT = _tf([1.0 / Tp0], [1.0])
+    check_weight(WS, "W_S (standard)")
+    check_weight(WT, "W_T (standard)")
+    params = {
+        "omega_n": wn,
+        "zeta": zeta,
+        "a": a,
+        "omega_1": w1,
+        "omega_2": w2,
+        "S_p0": Sp0,
+        "T_p0": Tp0,
+        "lambda": lam,
+        "order": k,
+        "specs": specs.as_dict(),
+    }
+    return WeightSet("standard", WS, WT, None, None, S_t, T_t, params)
+
+
+# ---------------------------------------------------------------------------
+# Plant-zero-preserving weights, eq. (15)-(21)
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ZeroPreservingChoices:
+    """Free choices of the zero-preserving weights, relative to the dominant pole.
+
+    Attributes
+    ----------
+    dominant_damping : float
+        Damping of the imposed dominant pair ``s^2 + f3 s + f4`` (paper: 0.99).
+    extra_pole_ratio : float
+        ``beta = gamma = extra_pole_ratio * omega_d``, the two further real poles.
+    proper_ratio, proper_damping : float
+        The high-frequency pair ``s^2 + f1 s + f2`` that makes ``T*`` proper sits at
+        ``proper_ratio * beta`` with this damping.
+    lambda_ratio : float
+        ``lambda = lambda_ratio * omega_d`` (eq. 20).
+    dipole_zero_ratio : float or None
+        Slow zero of ``T*`` at ``dipole_zero_ratio * omega_d`` with a pole
+        ``dipole_spread`` above it; None omits the dipole (paper).
+    dipole_spread : float
+    disturbance_gain : float or None
+        Gain of the input-disturbance weight (four-block problem); None omits
+        the channel (paper).
+    disturbance_corner_ratio : float
+        Corner of the high-pass disturbance weight ``rho s / (s + omega_l)``,
+        ``omega_l = disturbance_corner_ratio * omega_d``.
+    control_weight : float or None
+        Constant control weight (regularizes the problem; None: none).
+    dominant_frequency_ratio : float or None
+        ``omega_d`` as a multiple of the plant's anti-resonance; None derives
+        ``omega_d`` from the rise-time spec at ``dominant_damping``.
+    preserve_damping : float
+        Plant zeros with a damping ratio below this are carried by ``T*``
+        (the lightly damped ones, which a controller must not cancel); the
+        others may be cancelled harmlessly.  For the two-mass velocity plant
+        this is its whole numerator, as in eq. (15); for the position plant it
+        keeps the anti-resonance and drops the velocity controller's
+        well-damped zeros.
+
+    The defaults are the result of the spec-driven tuning on the paper axis
+    (docs/weights.md; reproduced by ``lpv_hinf.workflow.tuning``).
+    """
+
+    dominant_damping: float = 0.99
+    extra_pole_ratio: float = 8.76
+    proper_ratio: float = 3.0
+    proper_damping: float = 0.99
+    lambda_ratio: float = 7e-4
+    dipole_zero_ratio: float | None = 0.185
+    dipole_spread: float = 0.159
+    disturbance_gain: float | None = 0.415
+    disturbance_corner_ratio: float = 0.69
+    control_weight: float | None = 1e-3
+    dominant_frequency_ratio: float | None = None
+    preserve_damping: float = 0.3
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def paper_zero_preserving_choices() -> ZeroPreservingChoices:
+    """The zero-preserving weights exactly as the paper states them (Sec. 5).
+
+    Dominant pair at 5 Hz with damping 0.99 (for the paper's 6.3 Hz axis:
+    0.795 of the anti-resonance), two further poles at ~800 rad/s, the proper
+    pair at ~3150 rad/s (the numbers visible in eq. 22), lambda ~ 0.009 rad/s,
+    no disturbance channel, no dipole, no control weight.
+    """
+    return ZeroPreservingChoices(
+        dominant_damping=0.99,
+        extra_pole_ratio=25.5,
+        proper_ratio=3.93,
+        proper_damping=0.99,
+        lambda_ratio=2.9e-4,
+        dipole_zero_ratio=None,
+        disturbance_gain=None,
+        control_weight=None,
+        dominant_frequency_ratio=0.795,
+    )
+
+
+def _anti_resonance_of(numerator: np.ndarray) -> float:
+    """Frequency of the slowest complex zero pair of the plant (its anti-resonance)."""
+    z = np.roots(numerator)
+    cz = z[np.abs(z.imag) > 1e-9 * np.maximum(np.abs(z), 1.0)]
+    if cz.size:
+        return float(np.min(np.abs(cz)))
+    return float(np.min(np.abs(z))) if z.size else 1.0
+
+
+def _groups(roots: np.ndarray) -> list[np.ndarray]:
+    """Real singletons and conjugate pairs of a root list, sorted by modulus."""
+    r = np.asarray(roots, dtype=complex)
+    out: list[np.ndarray] = []
+    used = np.zeros(r.size, bool)
+    for i in np.argsort(np.abs(r), kind="stable"):
+        if used[i]:
+            continue
+        used[i] = True
+        if abs(r[i].imag) > 1e-9 * max(1.0, abs(r[i])):
+            cand = np.where(used, np.inf, np.abs(r - np.conj(r[i])))
+            j = int(np.argmin(cand))
+            used[j] = True
+            out.append(np.array([r[i], np.conj(r[i])]))
+        else:
+            out.append(np.array([complex(r[i].real, 0.0)]))
+    return out
+
+
+def _sections(roots: np.ndarray) -> list[np.ndarray]:
+    """Roots grouped into sections of at most two: conjugate pairs, then real roots paired by modulus."""
+    groups = _groups(roots)
+    out = [g for g in groups if g.size == 2]
+    reals = sorted((g[0] for g in groups if g.size == 1), key=abs)
+    for i in range(0, len(reals) - 1, 2):
+        out.append(np.array([reals[i], reals[i + 1]]))
+    if len(reals) % 2:
+        out.append(np.array([reals[-1]]))
+    return sorted(out, key=lambda g: float(np.min(np.abs(g))))
+
+
+def zpk_ss(zeros: np.ndarray, poles: np.ndarray, gain: float) -> control.StateSpace:
+    """State-space realization of ``gain prod(s - z) / prod(s - p)`` as a cascade of sections.
+
+    Each first- or second-order section is realized on its own and the
+    sections are connected in series, so no high-degree polynomial is ever
+    formed: the roots stay exact even when they span many decades and some are
+    lightly damped (a polynomial of degree ~10 would move them by more than
+    their damping).
+    """
+    zs, ps = _sections(zeros), _sections(poles)
+    if sum(g.size for g in zs) > sum(g.size for g in ps):
+        raise WeightError("zpk_ss: more zeros than poles (improper)")
+    assigned: list[list[np.ndarray]] = [[] for _ in ps]
+    for zg in sorted(zs, key=lambda g: -g.size):
+        lz = math.log(max(float(np.min(np.abs(zg))), 1e-300))
+        best = None
+        for k, pg in enumerate(ps):
+            used = sum(x.size for x in assigned[k])
+            if used + zg.size <= pg.size:
+                d = abs(lz - math.log(max(float(np.min(np.abs(pg))), 1e-300)))
+                if best is None or d < best[0]:
+                    best = (d, k)
+        if best is None:
+            raise WeightError("zpk_ss: could not pair zeros with poles")
+        assigned[best[1]].append(zg)
+    sys = None
+    for pg, zgs in zip(ps, assigned):
+        zr = np.concatenate(zgs) if zgs else np.zeros(0)
+        num = np.real(np.poly(zr)) if zr.size else np.array([1.0])
+        sec = control.ss(control.tf(num, np.real(np.poly(pg))))
+        sys = sec if sys is None else control.series(sys, sec)
+    if sys is None:
+        return control.ss([], [], [], [[float(gain)]])
+    return control.ss(sys.A, sys.B, np.asarray(sys.C) * gain, np.asarray(sys.D) * gain)
+
+
+def _log_gain(z: np.ndarray, p: np.ndarray) -> float:
+    """``prod(-p) / prod(-z)`` (the gain giving unit DC gain), computed in logs."""
+    lz = np.sum(np.log(np.abs(z))) if z.size else 0.0
+    lp = np.sum(np.log(np.abs(p))) if p.size else 0.0
+    sign = np.sign(np.real(np.prod(-p)) if p.size else 1.0) * np.sign(np.real(np.prod(-z)) if z.size else 1.0)
+    return float(sign * np.exp(lp - lz))
+
+
+def _check_roots(name: str, poles: np.ndarray, zeros: np.ndarray) -> None:
+    if np.any(np.asarray(poles).real >= 0):
+        bad = np.asarray(poles)[np.asarray(poles).real >= 0]
+        raise WeightError(f"{name} is unstable: poles {np.round(bad, 6).tolist()}")
+    if np.any(np.asarray(zeros).real >= 0):
+        bad = np.asarray(zeros)[np.asarray(zeros).real >= 0]
+        raise WeightError(f"{name} is not minimum phase: zeros {np.round(bad, 6).tolist()}")
+
+
+def zero_preserving_weights(
+    G: control.LTI,
+    specs: TimeSpecs,
+    *,
+    choices: ZeroPreservingChoices = ZeroPreservingChoices(),
+    plant_zeros: np.ndarray | None = None,
+) -> WeightSet:
+    """Plant-zero-preserving weights, eq. (15)-(21), from specs and the plant.
+
+    ``T*(s) = K_T N(s) F(s) Z(s) / ((s + beta)(s + gamma)(s^2 + f3 s + f4) P(s))``
+    (eq. 18) with ``N`` the plant numerator (its zeros, the anti-resonance),
+    ``F = s^2 + f1 s + f2`` the high-frequency pair, ``Z/P`` the optional
+    dipole, and ``K_T`` such that ``T*(0) = 1``.  Then ``S* = 1 - T*`` (eq. 19),
+    whose zero at the origin is cancelled by the factor ``s / (s + lambda)``:
+    ``W_S* = s / ((s + lambda) S*)`` (eq. 20) and ``W_T* = 1 / T*`` (eq. 21).
+    Everything is built in pole-zero form and realized as cascades of
+    sections (:func:`zpk_ss`); the zeros of ``S*`` are the eigenvalues of
+    ``A_T + B_T C_T / (1 - D_T)`` of that realization.
+
+    Parameters
+    ----------
+    G : LTI
+        SISO plant of the loop (current -> motor velocity, or the position
+        plant); its zeros must be in the open left half-plane.
+    specs : TimeSpecs
+        The rise time sets the dominant pair (unless
+        ``choices.dominant_frequency_ratio`` is given).
+    choices : ZeroPreservingChoices
+    plant_zeros : ndarray, optional
+        The plant's zeros when they are known exactly (e.g. the position plant,
+        whose zeros are the velocity controller's and the axis'); otherwise
+        computed from ``G``.
+
+    Returns
+    -------
+    WeightSet
+    """
+    if plant_zeros is None:
+        zp = np.asarray(control.ss(G).zeros(), dtype=complex)
+    else:
+        zp = np.asarray(plant_zeros, dtype=complex)
+    if not np.all(np.isfinite(zp)):
+        raise WeightError("plant zeros are not finite")
+    if np.any(zp.real >= 0):
+        raise WeightError(
+            f"the plant has zeros {np.round(zp[zp.real >= 0], 6).tolist()} in the closed right half-plane: "
+            "W_T* = 1/T* would be unstable"
+        )
+    c = choices
+    damp = np.where(np.abs(zp) > 0, -zp.real / np.maximum(np.abs(zp), 1e-300), 1.0)
+    zp = zp[damp < c.preserve_damping]
+    if zp.size == 0:
+        raise WeightError(
+            f"the plant has no zeros with damping below {c.preserve_damping}: nothing to preserve "
+            "(use the standard weights)"
+        )
+    zd = c.dominant_damping
+    if c.dominant_frequency_ratio is not None:
+        cz = zp[np.abs(zp.imag) > 1e-9 * np.maximum(np.abs(zp), 1.0)]
+        w_ar = float(np.min(np.abs(cz))) if cz.size else float(np.min(np.abs(zp), initial=1.0))
+        wd = c.dominant_frequency_ratio * w_ar
+    else:
+        wd = second_order_step_times(round(min(max(zd, 0.05), 1.0), 6))[0] / specs.rise_time
+    beta = c.extra_pole_ratio * wd
+    wf = c.proper_ratio * beta
+    F = np.roots([1.0, 2 * c.proper_damping * wf, wf**2])
+    dom = np.roots([1.0, 2 * zd * wd, wd**2])
+    zT = np.concatenate([zp, F])
+    pT = dom.astype(complex)
+    dip: dict[str, float] = {}
+    if c.dipole_zero_ratio is not None:
+        z0 = c.dipole_zero_ratio * wd
+        p0 = z0 * (1.0 + c.dipole_spread)
+        zT = np.concatenate([zT, [-z0]])
+        pT = np.concatenate([pT, [-p0]])
+        dip = {"dipole_zero": z0, "dipole_pole": p0}
+    # further real poles make T* biproper (W_T* proper): two (beta, gamma of
+    # eq. 18) for the velocity plant, more for a higher-order plant numerator
+    n_extra = zT.size - pT.size
+    if n_extra < 1:
+        raise WeightError("the target T* would be improper: the plant has too few zeros")
+    # beyond the two of eq. 18: one pole twice as fast as each of the fastest
+    # plant zeros (so that T* rolls off: T*(inf) < 1), then further ones at beta
+    fast = sorted(np.abs(zp), reverse=True)
+    extra_poles = [beta] * min(2, n_extra)
+    for k in range(n_extra - 2):
+        extra_poles.append(max(beta * 1.5 ** (k + 1), 2.0 * float(fast[k])) if k < len(fast) else beta * 1.5 ** (k + 1))
+    pT = np.concatenate([pT, -np.asarray(extra_poles, float)])
+    KT = _log_gain(zT, pT)
+    Tss = zpk_ss(zT, pT, KT)
+    DT = float(np.asarray(Tss.D).reshape(()))
+    if not 0 < DT < 1:
+        raise WeightError(f"T*(inf) = {DT:.3g} must lie in (0, 1); move the proper pair or the extra poles")
+    A_T, B_T, C_T = (np.asarray(m, float) for m in (Tss.A, Tss.B, Tss.C))
+    zS = np.linalg.eigvals(A_T + B_T @ C_T / (1.0 - DT))
+    i0 = int(np.argmin(np.abs(zS)))  # the zero at the origin (T*(0) = 1)
+    zS_rest = np.delete(zS, i0)
+    mirrored = int(np.sum(zS_rest.real > 0))
+    zS_rest = np.where(zS_rest.real > 0, -zS_rest.real + 1j * zS_rest.imag, zS_rest)
+    lam = c.lambda_ratio * wd
+    WS = zpk_ss(pT, np.concatenate([zS_rest, [-lam]]), 1.0 / (1.0 - DT))
+    WT = zpk_ss(pT, zT, 1.0 / DT)
+    _check_roots("W_S* (zero-preserving, eq. 20)", np.concatenate([zS_rest, [-lam]]), pT)
+    _check_roots("W_T* (zero-preserving, eq. 21)", zT, pT)
+    Sstar = control.ss(A_T, B_T, -C_T, 1.0 - DT)
+    Wd = None
+    if c.disturbance_gain is not None:
+        wl = c.disturbance_corner_ratio * wd
+        Wd = _tf([c.disturbance_gain, 0.0], [1.0, wl])
+    WU = c.control_weight
+    check_weight(WU, "W_U")
+    params = {
+        "omega_d": wd,
+        "zeta_d": zd,
+        "beta": beta,
+        "gamma": beta,
+        "extra_poles": [float(x) for x in extra_poles],
+        "f1": float(2 * c.proper_damping * wf),
+        "f2": float(wf**2),
+        "K_T": float(KT),
+        "lambda": lam,
+        "mirrored_S_zeros": mirrored,
+        "disturbance_weight": None if Wd is None else {"gain": c.disturbance_gain, "corner": c.disturbance_corner_ratio * wd},
+        "control_weight": WU,
+        **dip,
+        "choices": c.as_dict(),
+        "specs": specs.as_dict(),
+    }
+    return WeightSet("zero-preserving", WS, WT, WU, Wd, Sstar, Tss, params)

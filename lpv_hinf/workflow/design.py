@@ -1,0 +1,393 @@
+"""One axis, designed end to end: velocity loop, then the position loop around it.
+
+For each loop: weights from specs (standard, eq. 4-11, or plant-zero-preserving,
+eq. 15-21) -> generalized plant -> H-infinity synthesis (LMI optimum,
+controller at the backed-off level) -> simplification -> Tustin
+discretization prewarped at crossover -> second-order sections; and the
+metrics of DESIGN.md in continuous and discrete time, at the nominal axis and
+with +30 % link inertia (the paper's robustness test), beside a tuned PI
+baseline.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import control
+import numpy as np
+
+from .. import __version__
+from ..analysis.baseline import pi_controller, tune_pi, tune_position_p
+from ..analysis.loops import ClosedLoop, position_loop, velocity_loop
+from ..analysis.metrics import LoopMetrics, loop_metrics
+from ..errors import SpecError, SynthesisError
+from ..implement.discrete import DEFAULT_SAMPLE_TIME, discretize, sos_ss
+from ..model.axis import AxisParameters, anti_resonance, axis_ss
+from ..synthesis.hinf import SynthesisResult, synthesize
+from ..synthesis.reduce import Simplification, crossover_frequency, simplify_controller, zpk
+from ..synthesis.specs import TimeSpecs, specs_from_axis
+from ..synthesis.weights import (
+    StandardChoices,
+    WeightSet,
+    ZeroPreservingChoices,
+    standard_weights,
+    zero_preserving_weights,
+)
+
+__all__ = [
+    "WEIGHT_FAMILIES",
+    "DesignOptions",
+    "LoopDesign",
+    "AxisDesign",
+    "position_specs",
+    "design_velocity",
+    "design_position",
+    "design_axis",
+    "velocity_metrics",
+    "position_metrics",
+    "zpk_dict",
+]
+
+WEIGHT_FAMILIES = ("zero-preserving", "standard")
+ROBUSTNESS_INERTIA_FACTOR = 1.3  # the paper's +30 % link inertia test
+POSITION_SPEC_FACTOR = 3.0  # position loop: 3x slower than the velocity specs (docs/specs.md)
+INTEGRATOR_SHIFT_RATIO = 1e-2  # synthesis model of the position loop: 1/s -> 1/(s + 1e-2/rise_time)
+
+
+@dataclass(frozen=True)
+class DesignOptions:
+    """Options of one axis design (all have documented defaults)."""
+
+    weights: str = "zero-preserving"
+    sample_time: float = DEFAULT_SAMPLE_TIME
+    solver: str = "CLARABEL"
+    backoff: float = 0.05
+    controller: str = "central"
+    zero_preserving: ZeroPreservingChoices = ZeroPreservingChoices()
+    position_zero_preserving: ZeroPreservingChoices = ZeroPreservingChoices(
+        dipole_zero_ratio=None, disturbance_gain=None, lambda_ratio=1e-2, extra_pole_ratio=5.0
+    )
+    standard: StandardChoices = StandardChoices()
+    far_factor: float = 20.0
+    evaluate_robustness: bool = True
+    baseline: bool = True
+
+    def __post_init__(self) -> None:
+        if self.weights not in WEIGHT_FAMILIES:
+            raise SpecError(f"weights must be one of {', '.join(WEIGHT_FAMILIES)}, got {self.weights!r}")
+        if not (isinstance(self.sample_time, (int, float)) and math.isfinite(self.sample_time) and self.sample_time > 0):
+            raise SpecError(f"sample_time must be a positive number of seconds, got {self.sample_time!r}")
+
+
+@dataclass
+class LoopDesign:
+    """Everything about one designed loop."""
+
+    loop: str
+    weights: WeightSet
+    synthesis: SynthesisResult
+    simplification: Simplification
+    continuous: control.TransferFunction
+    discrete: control.StateSpace
+    sos: np.ndarray
+    crossover: float
+    metrics: dict[str, LoopMetrics] = field(default_factory=dict)
+
+
+@dataclass
+class AxisDesign:
+    axis: AxisParameters
+    specs: TimeSpecs
+    position_specs: TimeSpecs
+    options: DesignOptions
+    velocity: LoopDesign
+    position: LoopDesign
+    baseline: dict[str, Any] | None
+    elapsed: float = math.nan
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``design.json`` document of DESIGN.md (plus extra keys)."""
+        o = self.options
+        out: dict[str, Any] = {
+            "axis": self.axis.as_dict(include_limits=True),
+            "sample_time": o.sample_time,
+            "weights": o.weights,
+            "specs": {"velocity": self.specs.as_dict(), "position": self.position_specs.as_dict()},
+            "velocity": _loop_json(self.velocity),
+            "position": _loop_json(self.position),
+            "created_by": f"lpv_hinf {__version__}",
+            "solver": o.solver,
+            "elapsed_s": self.elapsed,
+        }
+        if self.baseline is not None:
+            out["baseline_pi"] = self.baseline
+        return out
+
+
+def zpk_dict(K: control.LTI) -> dict[str, Any]:
+    """``{"gain": k, "zeros": [[re, im], ...], "poles": [[re, im], ...]}``."""
+    z, p, k = zpk(K)
+
+    def rows(r: np.ndarray) -> list[list[float]]:
+        r = sorted(r, key=lambda x: (abs(x), x.imag))
+        return [[float(np.real(x)), float(np.imag(x))] for x in r]
+
+    return {"gain": float(k), "zeros": rows(z), "poles": rows(p)}
+
+
+def _loop_json(d: LoopDesign) -> dict[str, Any]:
+    return {
+        "continuous": zpk_dict(d.continuous),
+        "sos": d.sos.tolist(),
+        "gamma": d.synthesis.gamma,
+        "gamma_opt": d.synthesis.gamma_opt,
+        "closed_loop_norm": d.synthesis.closed_loop_norm,
+        "riccati_gamma": d.synthesis.riccati_gamma,
+        "controller_kind": d.synthesis.controller_kind,
+        "crossover_rad_s": d.crossover,
+        "metrics": {k: v.as_dict() for k, v in d.metrics.items()},
+        "weights": _jsonable(d.weights.params),
+        "simplification": d.simplification.summary(),
+        "full_order": int(d.synthesis.controller.nstates),
+        "timings_s": d.synthesis.timings,
+    }
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def position_specs(specs: TimeSpecs) -> TimeSpecs:
+    """Position-loop specs: the velocity specs stretched by :data:`POSITION_SPEC_FACTOR`."""
+    f = POSITION_SPEC_FACTOR
+    return TimeSpecs(specs.rise_time * f, specs.settling_time * f, specs.overshoot)
+
+
+def velocity_metrics(axis: AxisParameters, Cv: control.LTI, *, Ts: float | None = None) -> LoopMetrics:
+    """DESIGN.md metrics of the velocity loop (continuous, or discrete at ``Ts``)."""
+    return loop_metrics(
+        velocity_loop(axis, Cv, Ts=Ts),
+        reference_output="motor_velocity",
+        link_output="link_velocity",
+        load_error_output="motor_velocity",
+    )
+
+
+def position_metrics(axis: AxisParameters, Cv: control.LTI, Cp: control.LTI, *, Ts: float | None = None) -> LoopMetrics:
+    """DESIGN.md metrics of the position loop around the velocity loop."""
+    return loop_metrics(
+        position_loop(axis, Cv, Cp, Ts=Ts),
+        reference_output="motor_position",
+        link_output="link_position",
+        load_error_output="motor_position",
+        t_ref=3.0,
+        t_load=2.0,
+    )
+
+
+def _weights(
+    family: str,
+    G: control.LTI,
+    specs: TimeSpecs,
+    zp: ZeroPreservingChoices,
+    st: StandardChoices,
+    plant_zeros: np.ndarray | None = None,
+) -> WeightSet:
+    if family == "standard":
+        return standard_weights(specs, choices=st)
+    return zero_preserving_weights(G, specs, choices=zp, plant_zeros=plant_zeros)
+
+
+def _finish(
+    name: str,
+    W: WeightSet,
+    syn: SynthesisResult,
+    L_of: Any,
+    options: DesignOptions,
+    integrator: bool,
+) -> tuple[Simplification, control.TransferFunction, control.StateSpace, np.ndarray, float]:
+    K = syn.controller
+    wc = crossover_frequency(L_of(K))
+    nyq = math.pi / options.sample_time
+    simp = simplify_controller(
+        K, crossover=wc, far_factor=options.far_factor, integrator=integrator, max_frequency=0.5 * nyq
+    )
+    Kc = simp.controller
+    wc2 = crossover_frequency(L_of(Kc))
+    sos = discretize(Kc, options.sample_time, prewarp=min(wc2, 0.9 * nyq))
+    return simp, Kc, sos_ss(sos, options.sample_time), sos, wc2
+
+
+def design_velocity(
+    axis: AxisParameters, specs: TimeSpecs | None = None, *, options: DesignOptions = DesignOptions()
+) -> LoopDesign:
+    """Velocity loop (current command from motor-velocity error)."""
+    specs = specs or specs_from_axis(axis)
+    G = control.tf(axis_ss(axis)[0, 0])
+    W = _weights(options.weights, G, specs, options.zero_preserving, options.standard)
+    syn = synthesize(
+        W.generalized_plant(G), solver=options.solver, backoff=options.backoff, controller=options.controller
+    )
+
+    def L_of(K: control.LTI) -> control.LTI:
+        return control.series(control.ss(K), control.ss(G))
+
+    simp, Kc, Kd, sos, wc = _finish("velocity", W, syn, L_of, options, integrator=True)
+    d = LoopDesign("velocity", W, syn, simp, Kc, Kd, sos, wc)
+    d.metrics["continuous"] = velocity_metrics(axis, Kc)
+    d.metrics["discrete"] = velocity_metrics(axis, Kd, Ts=options.sample_time)
+    d.metrics["full_order"] = velocity_metrics(axis, syn.controller)
+    if options.evaluate_robustness:
+        ax30 = axis.with_(link_inertia=axis.link_inertia * ROBUSTNESS_INERTIA_FACTOR)
+        d.metrics["continuous_plus30"] = velocity_metrics(ax30, Kc)
+        d.metrics["discrete_plus30"] = velocity_metrics(ax30, Kd, Ts=options.sample_time)
+    return d
+
+
+def position_plant_tf(axis: AxisParameters, Cv: control.LTI, *, integrator_shift: float = 0.0) -> control.TransferFunction:
+    """``theta_m / omega_ref = T_v(s) / s`` as a transfer function, by polynomial algebra.
+
+    ``T_v = N_C N_G / (D_C D_G + N_C N_G)``: building it from the factors keeps
+    the lightly damped plant zeros exact (a state-space to transfer-function
+    conversion of the closed loop perturbs them by more than their damping).
+    ``integrator_shift > 0`` replaces ``1/s`` by ``1/(s + shift)``: the
+    synthesis model, since an imaginary-axis pole makes the LMIs singular
+    (the controller is then checked on the true plant).
+    """
+    G = control.tf(axis_ss(axis)[0, 0])
+    C = control.tf(Cv)
+    nG, dG = np.asarray(G.num[0][0], float), np.asarray(G.den[0][0], float)
+    nC, dC = np.asarray(C.num[0][0], float), np.asarray(C.den[0][0], float)
+    num = np.polymul(nC, nG)
+    den = np.polyadd(np.polymul(dC, dG), num)
+    return control.tf(num, np.polymul(den, [1.0, float(integrator_shift)]))
+
+
+def design_position(
+    axis: AxisParameters,
+    velocity: LoopDesign,
+    specs: TimeSpecs,
+    *,
+    options: DesignOptions = DesignOptions(),
+) -> LoopDesign:
+    """Position loop around the closed (continuous, simplified) velocity loop (paper eq. 23)."""
+    shift = INTEGRATOR_SHIFT_RATIO / specs.rise_time
+    Gp = position_plant_tf(axis, velocity.continuous, integrator_shift=shift)
+    zeros = np.concatenate([zpk(velocity.continuous)[0], control.ss(axis_ss(axis)[0, 0]).zeros()])
+    W = _weights(options.weights, Gp, specs, options.position_zero_preserving, options.standard, zeros)
+    syn = synthesize(
+        W.generalized_plant(Gp), solver=options.solver, backoff=options.backoff, controller=options.controller
+    )
+
+    def L_of(K: control.LTI) -> control.LTI:
+        return control.series(control.ss(K), control.ss(Gp))
+
+    simp, Kc, Kd, sos, wc = _finish("position", W, syn, L_of, options, integrator=False)
+    d = LoopDesign("position", W, syn, simp, Kc, Kd, sos, wc)
+    Ts = options.sample_time
+    d.metrics["continuous"] = position_metrics(axis, velocity.continuous, Kc)
+    d.metrics["discrete"] = position_metrics(axis, velocity.discrete, Kd, Ts=Ts)
+    if options.evaluate_robustness:
+        ax30 = axis.with_(link_inertia=axis.link_inertia * ROBUSTNESS_INERTIA_FACTOR)
+        d.metrics["continuous_plus30"] = position_metrics(ax30, velocity.continuous, Kc)
+        d.metrics["discrete_plus30"] = position_metrics(ax30, velocity.discrete, Kd, Ts=Ts)
+    return d
+
+
+def baseline_design(axis: AxisParameters, specs: TimeSpecs, pspecs: TimeSpecs, Ts: float) -> dict[str, Any]:
+    """The tuned PI baseline and its metrics (``baseline_pi`` of design.json)."""
+    kp, ki, cost = tune_pi(axis, specs)
+    Cv = pi_controller(kp, ki)
+    kpp, _ = tune_position_p(axis, Cv, pspecs)
+    Cp = control.tf([kpp], [1.0])
+    wc = crossover_frequency(control.series(control.ss(Cv), axis_ss(axis)[0, 0]))
+    sos_v = discretize(Cv, Ts, prewarp=min(wc, 0.9 * math.pi / Ts))
+    Cvd = sos_ss(sos_v, Ts)
+    Cpd = sos_ss(discretize(Cp, Ts), Ts)
+    ax30 = axis.with_(link_inertia=axis.link_inertia * ROBUSTNESS_INERTIA_FACTOR)
+    vm = {
+        "continuous": velocity_metrics(axis, Cv),
+        "discrete": velocity_metrics(axis, Cvd, Ts=Ts),
+        "continuous_plus30": velocity_metrics(ax30, Cv),
+        "discrete_plus30": velocity_metrics(ax30, Cvd, Ts=Ts),
+    }
+    pm = {
+        "continuous": position_metrics(axis, Cv, Cp),
+        "discrete": position_metrics(axis, Cvd, Cpd, Ts=Ts),
+        "continuous_plus30": position_metrics(ax30, Cv, Cp),
+    }
+    return {
+        "velocity": {
+            "kp": kp,
+            "ki": ki,
+            "continuous": zpk_dict(Cv),
+            "sos": sos_v.tolist(),
+            "metrics": {k: v.as_dict() for k, v in vm.items()},
+        },
+        "position": {
+            "kp": kpp,
+            "continuous": zpk_dict(Cp),
+            "metrics": {k: v.as_dict() for k, v in pm.items()},
+        },
+        "_controllers": {"velocity": Cv, "position": Cp, "velocity_discrete": Cvd, "position_discrete": Cpd},
+    }
+
+
+def design_axis(
+    axis: AxisParameters,
+    specs: TimeSpecs | None = None,
+    *,
+    options: DesignOptions = DesignOptions(),
+) -> AxisDesign:
+    """Design the velocity and position loops of one axis (and the PI baseline).
+
+    Parameters
+    ----------
+    axis : AxisParameters
+    specs : TimeSpecs, optional
+        Velocity-loop specs; default :func:`specs_from_axis`.  The position
+        loop uses :func:`position_specs`.
+    options : DesignOptions
+
+    Raises
+    ------
+    SynthesisError, SpecError, WeightError
+        With a message naming the loop that failed.
+    """
+    t0 = time.perf_counter()
+    specs = specs or specs_from_axis(axis)
+    pspecs = position_specs(specs)
+    try:
+        vel = design_velocity(axis, specs, options=options)
+    except SynthesisError as exc:
+        raise SynthesisError(f"velocity loop: {exc}") from None
+    try:
+        pos = design_position(axis, vel, pspecs, options=options)
+    except SynthesisError as exc:
+        raise SynthesisError(f"position loop: {exc}") from None
+    base = baseline_design(axis, specs, pspecs, options.sample_time) if options.baseline else None
+    return AxisDesign(axis, specs, pspecs, options, vel, pos, base, elapsed=time.perf_counter() - t0)
+
+
+def with_options(options: DesignOptions, **changes: Any) -> DesignOptions:
+    """Copy of ``options`` with some fields changed."""
+    return dataclasses.replace(options, **changes)
+
+
+def anti_resonance_hz(axis: AxisParameters) -> float:
+    return anti_resonance(axis)[0] / (2 * math.pi)
+
+
+_ = ClosedLoop  # re-exported type used in annotations of callers
