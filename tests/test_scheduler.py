@@ -136,9 +136,7 @@ def test_off_grid_point_equals_hand_bilinear(sched, table):
     t = (x - JL[1]) / (JL[2] - JL[1])
     u = (y - K[1]) / (K[2] - K[1])
     s = table.velocity_sos
-    hand = (
-        (1 - t) * (1 - u) * s[1, 1] + (1 - t) * u * s[1, 2] + t * (1 - u) * s[2, 1] + t * u * s[2, 2]
-    )
+    hand = (1 - t) * (1 - u) * s[1, 1] + (1 - t) * u * s[1, 2] + t * (1 - u) * s[2, 1] + t * u * s[2, 2]
     k = sched.controller_at("velocity", link_inertia=x, stiffness=y)
     np.testing.assert_allclose(k.sos, hand, rtol=1e-14, atol=1e-15)
     assert k.cell == (1, 1)

@@ -79,16 +79,26 @@ def make_gridded() -> ScheduleTable:
         velocity_ss=None,
         position_ss=None,
         vertex_coordinates=None,
-        point_data={"velocity/gamma": gamma, "velocity/gamma_opt": gamma / 1.15,
-                    "position/gamma": gamma * 2},  # fmt: skip
+        point_data={
+            "velocity/gamma": gamma,
+            "velocity/gamma_opt": gamma / 1.15,
+            "position/gamma": gamma * 2,
+        },  # fmt: skip
         status=status,
         status_reason=reason.astype(str),
-        verification={"stable": status == 0, "zeta_min": rng.random(shape),
-                      "note": np.full(shape, "ok")},  # fmt: skip
+        verification={
+            "stable": status == 0,
+            "zeta_min": rng.random(shape),
+            "note": np.full(shape, "ok"),
+        },  # fmt: skip
         verification_attrs={"zeta_threshold": 0.3, "refine": 4, "strict": True, "solver": "CLARABEL"},
-        provenance={"created_by": "lpv_hinf 0.1.0", "solver": "CLARABEL",
-                    "specs": '{"rise_time": 0.112}', "grid_file": 'name = "paper"\n',
-                    "weights": "zero-preserving"},  # fmt: skip
+        provenance={
+            "created_by": "lpv_hinf 0.1.0",
+            "solver": "CLARABEL",
+            "specs": '{"rise_time": 0.112}',
+            "grid_file": 'name = "paper"\n',
+            "weights": "zero-preserving",
+        },  # fmt: skip
     )
 
 
@@ -369,9 +379,7 @@ def test_missing_plant_parameter(gridded_file: Path) -> None:
 
 def test_plant_array_of_wrong_shape(gridded_file: Path) -> None:
     edit(gridded_file, lambda f: replace_dataset(f, "plant/motor_friction", np.full((4, 3), 0.01)))
-    with raises(
-        "/plant/motor_friction has shape (4, 3), expected () (fixed) or the grid shape (3, 4)"
-    ):
+    with raises("/plant/motor_friction has shape (4, 3), expected () (fixed) or the grid shape (3, 4)"):
         read_table(gridded_file)
 
 

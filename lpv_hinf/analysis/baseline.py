@@ -90,10 +90,17 @@ def tune_pi(
     def f(x: np.ndarray) -> float:
         kp, ki = np.exp(x)
         return _reference_cost(
-            velocity_loop(axis, pi_controller(kp, ki)), "motor_velocity", "link_velocity", specs, zeta_floor, t_end
+            velocity_loop(axis, pi_controller(kp, ki)),
+            "motor_velocity",
+            "link_velocity",
+            specs,
+            zeta_floor,
+            t_end,
         )
 
-    res = minimize(f, np.log(x0), method="Nelder-Mead", options={"xatol": 1e-3, "fatol": 1e-6, "maxiter": 400})
+    res = minimize(
+        f, np.log(x0), method="Nelder-Mead", options={"xatol": 1e-3, "fatol": 1e-6, "maxiter": 400}
+    )
     kp, ki = np.exp(res.x)
     return float(kp), float(ki), float(res.fun)
 
@@ -107,9 +114,16 @@ def tune_position_p(
     def f(x: np.ndarray) -> float:
         k = float(np.exp(x[0]))
         return _reference_cost(
-            position_loop(axis, Cv, control.tf([k], [1.0])), "motor_position", "link_position", specs, zeta_floor, t_end
+            position_loop(axis, Cv, control.tf([k], [1.0])),
+            "motor_position",
+            "link_position",
+            specs,
+            zeta_floor,
+            t_end,
         )
 
     k0 = 1.0 / (3.0 * specs.rise_time)
-    res = minimize(f, [math.log(k0)], method="Nelder-Mead", options={"xatol": 1e-3, "fatol": 1e-6, "maxiter": 200})
+    res = minimize(
+        f, [math.log(k0)], method="Nelder-Mead", options={"xatol": 1e-3, "fatol": 1e-6, "maxiter": 200}
+    )
     return float(np.exp(res.x[0])), float(res.fun)

@@ -65,7 +65,7 @@ def close_loop(P: control.StateSpace, C: control.StateSpace, out_names: tuple[st
     C = control.ss(C)
     Ap, Bp, Cp, Dp = (np.asarray(m, float) for m in (P.A, P.B, P.C, P.D))
     Ac, Bc, Cc, Dc = (np.asarray(m, float) for m in (C.A, C.B, C.C, C.D))
-    nP, nC = Ap.shape[0], Ac.shape[0]
+    nC = Ac.shape[0]
     Bc = Bc.reshape(nC, 1)
     Cc = Cc.reshape(1, nC)
     Dc = float(np.asarray(Dc).reshape(()))
@@ -156,14 +156,20 @@ def position_plant(axis: AxisParameters, Cv: control.LTI, *, Ts: float | None = 
     # inner loop: u = Cv (omega_ref - omega_m): measured output is row 2
     Gi = _plant_with_disturbance(Gp)
     order = [2, 0, 1, 3]
-    Gi = control.ss(Gi.A, Gi.B, np.asarray(Gi.C)[order], np.asarray(Gi.D)[order], Gi.dt if Gi.isdtime() else 0)
-    inner = close_loop(Gi, control.ss(Cv), ("motor_velocity", "motor_position", "link_position", "link_velocity"))
+    Gi = control.ss(
+        Gi.A, Gi.B, np.asarray(Gi.C)[order], np.asarray(Gi.D)[order], Gi.dt if Gi.isdtime() else 0
+    )
+    inner = close_loop(
+        Gi, control.ss(Cv), ("motor_velocity", "motor_position", "link_position", "link_velocity")
+    )
     S = inner.sys
     order = [1, 2, 0, 3, 4]  # theta_m, theta_l, omega_m, omega_l, i
     return control.ss(S.A, S.B, np.asarray(S.C)[order], np.asarray(S.D)[order], S.dt if S.isdtime() else 0)
 
 
-def position_loop(axis: AxisParameters, Cv: control.LTI, Cp: control.LTI, *, Ts: float | None = None) -> ClosedLoop:
+def position_loop(
+    axis: AxisParameters, Cv: control.LTI, Cp: control.LTI, *, Ts: float | None = None
+) -> ClosedLoop:
     """Closed position loop: inputs ``[theta_ref (rad), d (A)]``.
 
     Outputs ``[theta_m, Kr*theta_l, omega_m, Kr*omega_l, i, omega_ref]``.

@@ -101,7 +101,9 @@ def step_metrics(t: np.ndarray, y: np.ndarray, final: float = 1.0, band: float =
     return StepMetrics(overshoot, rise, ts, settled, float(y[-1]))
 
 
-def simulate(sys: control.StateSpace, u_index: int, t_end: float, *, dt: float = 2e-4) -> tuple[np.ndarray, np.ndarray]:
+def simulate(
+    sys: control.StateSpace, u_index: int, t_end: float, *, dt: float = 2e-4
+) -> tuple[np.ndarray, np.ndarray]:
     """Unit-step response of every output to input ``u_index``.
 
     Continuous systems are sampled exactly (ZOH of the step is exact) on a
@@ -160,10 +162,33 @@ def zeta_min(sys: control.StateSpace) -> tuple[float, float]:
 
 
 def _sens(L: control.StateSpace) -> tuple[control.StateSpace, control.StateSpace]:
-    one = control.ss([], [], [], [[1.0]], L.dt if L.isdtime() else 0)
-    S = control.feedback(one, L, sign=-1)
-    T = one - S
-    return control.ss(S), control.ss(T)
+    """S = 1/(1+L) and T = 1 - S sharing one realization (same order as L)."""
+    L = control.ss(L)
+    A, B, C, D = (np.asarray(m, float) for m in (L.A, L.B, L.C, L.D))
+    d = float(D.reshape(()))
+    k = 1.0 / (1.0 + d)
+    As = A - k * B @ C
+    Bs = k * B
+    Cs = -k * C
+    dt = L.dt if L.isdtime() else 0
+    S = control.ss(As, Bs, Cs, [[k]], dt)
+    T = control.ss(As, Bs, -Cs, [[1.0 - k]], dt)
+    return S, T
+
+
+def freqresp(sys: control.StateSpace, w: np.ndarray) -> np.ndarray:
+    """SISO frequency response at ``w`` [rad/s] by one eigendecomposition (fallback: python-control)."""
+    s = control.ss(sys)
+    x = np.exp(1j * w * float(s.dt)) if s.isdtime() else 1j * w
+    A, B, C, D = (np.asarray(m, float) for m in (s.A, s.B, s.C, s.D))
+    if A.shape[0] == 0:
+        return np.full(w.shape, complex(D.reshape(())))
+    lam, V = np.linalg.eig(A)
+    if np.linalg.cond(V) > 1e8:
+        return np.asarray(s(x)).reshape(-1)
+    cv = (C @ V).reshape(-1)
+    vb = np.linalg.solve(V, B).reshape(-1)
+    return (cv * vb)[None, :] @ (1.0 / (x[None, :] - lam[:, None])) + complex(D.reshape(()))
 
 
 def classical_margins(L: control.StateSpace, *, n_freq: int = 4000) -> tuple[float, float]:
@@ -184,7 +209,7 @@ def classical_margins(L: control.StateSpace, *, n_freq: int = 4000) -> tuple[flo
     lo = max(1e-4, 1e-2 * float(np.min(poles[poles > 1e-9], initial=1.0)))
     hi = math.pi / float(L.dt) * 0.999 if L.isdtime() else 1e3 * float(np.max(poles, initial=1.0))
     w = np.logspace(math.log10(lo), math.log10(hi), n_freq)
-    h = np.asarray(L(1j * w if not L.isdtime() else np.exp(1j * w * float(L.dt)))).reshape(-1)
+    h = freqresp(L, w).reshape(-1)
     mag = np.abs(h)
     ph = np.degrees(np.unwrap(np.angle(h)))
     pms = []
@@ -210,8 +235,9 @@ def disk_margin(L: control.StateSpace) -> float:
     The loop tolerates simultaneous gain and phase changes inside the disk;
     ``alpha = 0.4`` means gains in [0.67, 1.5] and phases within +-22.6 deg.
     """
-    S, T = _sens(control.ss(L))
-    n = hinf_norm(control.ss(S - T))[0]
+    S, _ = _sens(control.ss(L))
+    A, B, C, D = S.A, S.B, S.C, S.D
+    n = hinf_norm(control.ss(A, B, 2 * np.asarray(C), 2 * np.asarray(D) - 1.0, S.dt if S.isdtime() else 0))[0]
     return 2.0 / n if n > 0 else math.inf
 
 

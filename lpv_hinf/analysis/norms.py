@@ -24,7 +24,12 @@ __all__ = ["hinf_norm", "hinf_level_certified", "is_stable", "spectral_abscissa"
 def _abcd(sys: control.StateSpace) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     if not isinstance(sys, control.StateSpace):
         sys = control.ss(sys)
-    return (np.asarray(sys.A, float), np.asarray(sys.B, float), np.asarray(sys.C, float), np.asarray(sys.D, float))
+    return (
+        np.asarray(sys.A, float),
+        np.asarray(sys.B, float),
+        np.asarray(sys.C, float),
+        np.asarray(sys.D, float),
+    )
 
 
 def spectral_abscissa(sys: control.StateSpace) -> float:
@@ -65,7 +70,12 @@ def hinf_norm(sys: control.StateSpace, *, tol: float = 1e-10) -> tuple[float, fl
         sample time).
     """
     A, B, C, D = _abcd(sys)
-    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(C)) and np.all(np.isfinite(D))):
+    if not (
+        np.all(np.isfinite(A))
+        and np.all(np.isfinite(B))
+        and np.all(np.isfinite(C))
+        and np.all(np.isfinite(D))
+    ):
         raise LpvHinfError("hinf_norm: system matrices contain NaN or inf")
     if not is_stable(sys):
         return math.inf, math.nan

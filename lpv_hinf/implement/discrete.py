@@ -91,7 +91,9 @@ def _section_key(poles: np.ndarray, Ts: float) -> float:
     return float(np.min(np.abs(s))) if s.size else math.inf
 
 
-def zpk_to_sos(z: np.ndarray, p: np.ndarray, k: float, Ts: float, *, n_sections: int | None = None) -> np.ndarray:
+def zpk_to_sos(
+    z: np.ndarray, p: np.ndarray, k: float, Ts: float, *, n_sections: int | None = None
+) -> np.ndarray:
     """Second-order sections of a discrete zero-pole-gain model.
 
     Poles are paired with the nearest zeros (scipy's ``pairing="nearest"``),

@@ -274,7 +274,7 @@ class Schedule:
         self._cell_strides = tuple(reversed(strides))
         n_cells = acc
         corner_flat = np.zeros((n_cells, self._n_corners), dtype=np.int64)
-        point_strides = np.array([int(np.prod(shape[k + 1:])) for k in range(len(shape))], dtype=np.int64)
+        point_strides = np.array([int(np.prod(shape[k + 1 :])) for k in range(len(shape))], dtype=np.int64)
         failed: list[tuple[tuple[int, tuple[int, ...]], ...]] = []
         for cell_id, cell in enumerate(np.ndindex(*cells_shape)):
             bad = []
@@ -286,9 +286,7 @@ class Schedule:
             failed.append(tuple(bad))
         self._failed_corners = failed
         # per axis: values, last valid lower index (-1: single value), bounds, cell stride
-        self._axinfo = [
-            (ax, len(ax) - 2, ax[0], ax[-1], st) for ax, st in zip(self._ax, self._cell_strides)
-        ]
+        self._axinfo = [(ax, len(ax) - 2, ax[0], ax[-1], st) for ax, st in zip(self._ax, self._cell_strides)]
         # per cell: (n_coefficients, n_corners), so that coefficients = block @ weights;
         # velocity coefficients first, then position (offset 6 * n_sections["velocity"])
         both_t = np.ascontiguousarray(flat["both"].T)
@@ -534,7 +532,7 @@ class Schedule:
             if self._failed_corners[cell_id]:
                 self._check_failed(cell_id, w, vals)
             off = self._offset[loop]
-            coefs = self._blocks[cell_id].dot(np.array(w))[off:off + 6 * self._n_sections[loop]]
+            coefs = self._blocks[cell_id].dot(np.array(w))[off : off + 6 * self._n_sections[loop]]
             coefs = coefs.reshape(-1, 6)
             coefs[:, 3] = 1.0  # sum of the weights, 1 up to rounding; a0 is 1 by definition
             cell = tuple(int(i) for i in np.unravel_index(cell_id, self._cells_shape))
@@ -542,16 +540,28 @@ class Schedule:
                 tuple(min(i + b, s - 1) for i, b, s in zip(cell, bits, self._shape)) for bits in self._bits
             )
             return ScheduledController(
-                loop=loop, sample_time=self.sample_time, sos=coefs, ss=None,
-                clamped=dict(zip(self._names, clamped)), point=dict(zip(self._names, used)),
-                cell=cell, corners=corners, weights=np.array(w),
+                loop=loop,
+                sample_time=self.sample_time,
+                sos=coefs,
+                ss=None,
+                clamped=dict(zip(self._names, clamped)),
+                point=dict(zip(self._names, used)),
+                cell=cell,
+                corners=corners,
+                weights=np.array(w),
             )
         w, clamped, used = self._locate_poly(vals)
         mats = self._poly_matrices(loop, w)
         return ScheduledController(
-            loop=loop, sample_time=self.sample_time, sos=None, ss=tuple(m.copy() for m in mats),
-            clamped=dict(zip(self._names, clamped)), point=dict(zip(self._names, used)),
-            cell=(0,) * n, corners=tuple(self._bits), weights=np.array(w),
+            loop=loop,
+            sample_time=self.sample_time,
+            sos=None,
+            ss=tuple(m.copy() for m in mats),
+            clamped=dict(zip(self._names, clamped)),
+            point=dict(zip(self._names, used)),
+            cell=(0,) * n,
+            corners=tuple(self._bits),
+            weights=np.array(w),
         )
 
     def __repr__(self) -> str:
@@ -784,9 +794,7 @@ class CascadeRunner:
     call is kept in :attr:`velocity_reference`.
     """
 
-    def __init__(
-        self, schedule: Schedule, *, limit: float | None = None, anti_windup: bool = True
-    ) -> None:
+    def __init__(self, schedule: Schedule, *, limit: float | None = None, anti_windup: bool = True) -> None:
         self.schedule = schedule
         self.limit = _check_limit(schedule.current_limit if limit is None else limit)
         self.anti_windup = bool(anti_windup)

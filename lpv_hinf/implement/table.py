@@ -84,6 +84,7 @@ _RESERVED_LOOP_NAMES = ("sos", "ss")
 _STRICTLY_POSITIVE = set(_POSITIVE) | {"current_limit"}
 # a0 of every section must be 1; allow for the last bit of a computed normalisation.
 _A0_TOL = 1e-12
+_INTEGRATOR_TOL = 1e-9
 # Plant values on a scheduling axis must equal the axis values (same numbers copied).
 _AXIS_RTOL = 1e-12
 
@@ -179,9 +180,22 @@ class ScheduleTable:
         given mapping without ``created_by`` gets that default added.
         """
         return cls._build(
-            "gridded", sample_time, parameter_names, axes, plant, velocity_sos, position_sos,
-            None, None, None, status, status_reason, point_data, verification,
-            verification_attrs, provenance,
+            "gridded",
+            sample_time,
+            parameter_names,
+            axes,
+            plant,
+            velocity_sos,
+            position_sos,
+            None,
+            None,
+            None,
+            status,
+            status_reason,
+            point_data,
+            verification,
+            verification_attrs,
+            provenance,
         )
 
     @classmethod
@@ -206,15 +220,43 @@ class ScheduleTable:
     ) -> ScheduleTable:
         """A polytopic table; ``status=None`` means every point ok."""
         return cls._build(
-            "polytopic", sample_time, parameter_names, axes, plant, velocity_sos, position_sos,
-            velocity_ss, position_ss, vertex_coordinates, status, status_reason, point_data,
-            verification, verification_attrs, provenance,
+            "polytopic",
+            sample_time,
+            parameter_names,
+            axes,
+            plant,
+            velocity_sos,
+            position_sos,
+            velocity_ss,
+            position_ss,
+            vertex_coordinates,
+            status,
+            status_reason,
+            point_data,
+            verification,
+            verification_attrs,
+            provenance,
         )
 
     @classmethod
     def _build(
-        cls, method, sample_time, parameter_names, axes, plant, vsos, psos, vss, pss, vc,
-        status, status_reason, point_data, verification, verification_attrs, provenance,
+        cls,
+        method,
+        sample_time,
+        parameter_names,
+        axes,
+        plant,
+        vsos,
+        psos,
+        vss,
+        pss,
+        vc,
+        status,
+        status_reason,
+        point_data,
+        verification,
+        verification_attrs,
+        provenance,
     ) -> ScheduleTable:
         names = tuple(parameter_names)
         axes = {k: np.asarray(v, dtype=np.float64) for k, v in axes.items()}
@@ -431,8 +473,7 @@ def _check_status(table: ScheduleTable, shape: tuple[int, ...]) -> np.ndarray:
     if bad.any():
         i = tuple(np.argwhere(bad)[0])
         _fail(
-            f"{_idx('/status_reason', i)} is empty but {_idx('/status', i)} = 1 "
-            "(a failed point must say why)"
+            f"{_idx('/status_reason', i)} is empty but {_idx('/status', i)} = 1 (a failed point must say why)"
         )
     return status
 
@@ -460,13 +501,17 @@ def _check_sos(where: str, value: Any, shape: tuple[int, ...], status: np.ndarra
         )
     with np.errstate(invalid="ignore"):
         unstable = (np.abs(a2) >= 1.0) | (np.abs(a1) >= 1.0 + a2)
-    bad = ok[..., None] & unstable
+        # integral action: one pole exactly at z = 1 (1 + a1 + a2 = 0), the other
+        # one (= a2, the product of the two) strictly inside the unit circle
+        integrator = (np.abs(1.0 + a1 + a2) <= _INTEGRATOR_TOL) & (np.abs(a2) < 1.0)
+    bad = ok[..., None] & unstable & ~integrator
     if bad.any():
         *i, s = np.argwhere(bad)[0]
         i = tuple(i)
         _fail(
-            f"{_idx(where, i)} section {s} is unstable (poles on or outside the unit circle: "
-            f"|a2| >= 1 or |a1| >= 1 + a2; a1 = {float(a1[i + (s,)])!r}, a2 = {float(a2[i + (s,)])!r})"
+            f"{_idx(where, i)} section {s} is unstable (poles outside the unit circle, or on it other "
+            f"than one integrator pole at z = 1: |a2| >= 1 or |a1| >= 1 + a2; "
+            f"a1 = {float(a1[i + (s,)])!r}, a2 = {float(a2[i + (s,)])!r})"
             f"{_more(int(bad.any(axis=-1).sum()))}"
         )
 
@@ -577,8 +622,9 @@ def validate_table(table: ScheduleTable) -> None:
     The same checks run before :func:`write_table` writes and after
     :func:`read_table` reads.  Points with ``status == 1`` may hold NaN controller
     coefficients; finiteness, ``a0 == 1`` and the stability triangle
-    (``|a2| < 1`` and ``|a1| < 1 + a2`` for every section) are checked at the
-    points with ``status == 0`` only.  Polytopic vertex matrices must be finite
+    (``|a2| < 1`` and ``|a1| < 1 + a2`` for every section; one pole exactly at
+    ``z = 1``, integral action, is accepted when the section's other pole is
+    inside) are checked at the points with ``status == 0`` only.  Polytopic vertex matrices must be finite
     (vertex controllers need not be stable on their own).
 
     Raises
@@ -844,8 +890,7 @@ def _read_contents(f: h5py.File) -> ScheduleTable:
             if loop == "velocity":
                 if "vertex_coordinates" not in s.attrs:
                     _fail(
-                        "/velocity/ss attribute vertex_coordinates missing "
-                        "(required for method 'polytopic')"
+                        "/velocity/ss attribute vertex_coordinates missing (required for method 'polytopic')"
                     )
                 vertex_coordinates = _as_str(
                     _attr_value(s.attrs["vertex_coordinates"]), "/velocity/ss attribute vertex_coordinates"

@@ -17,8 +17,9 @@ velocity) and eq. (3) (motor position -> link position).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields, replace
-from typing import Any, Mapping
+from typing import Any
 
 import control
 import numpy as np
@@ -112,9 +113,7 @@ class AxisParameters:
             if f.name == "current_limit" and value is None:
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-                raise ParameterError(
-                    f"{f.name} must be a real number [{_UNITS[f.name]}], got {value!r}"
-                )
+                raise ParameterError(f"{f.name} must be a real number [{_UNITS[f.name]}], got {value!r}")
             v = float(value)
             if not math.isfinite(v):
                 raise ParameterError(f"{f.name} must be finite, got {v!r}")
@@ -125,7 +124,7 @@ class AxisParameters:
             object.__setattr__(self, f.name, v)
 
     @classmethod
-    def from_mapping(cls, values: Mapping[str, Any], *, where: str = "axis") -> "AxisParameters":
+    def from_mapping(cls, values: Mapping[str, Any], *, where: str = "axis") -> AxisParameters:
         """Build from a mapping of physical names, rejecting unknown or missing keys.
 
         Parameters
@@ -140,7 +139,8 @@ class AxisParameters:
         unknown = sorted(set(values) - known)
         if unknown:
             raise ParameterError(
-                f"{where}: unknown parameter {unknown[0]!r} (known: {', '.join(PHYSICAL_NAMES)}, current_limit)"
+                f"{where}: unknown parameter {unknown[0]!r} "
+                f"(known: {', '.join(PHYSICAL_NAMES)}, current_limit)"
             )
         missing = [n for n in PHYSICAL_NAMES if n not in values]
         if missing:
@@ -157,7 +157,7 @@ class AxisParameters:
             d["current_limit"] = self.current_limit
         return d
 
-    def with_(self, **changes: float) -> "AxisParameters":
+    def with_(self, **changes: float) -> AxisParameters:
         """Copy with some parameters changed (validated again)."""
         return replace(self, **changes)
 

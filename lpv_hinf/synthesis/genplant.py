@@ -144,7 +144,13 @@ def mixed_sensitivity_plant(
     Gs = _as_ss(G)
     if Gs.ninputs != 1 or Gs.noutputs != 1:
         raise LpvHinfError("mixed_sensitivity_plant: G must be SISO")
-    blocks = [("G", Gs), ("WS", _as_ss(WS)), ("WT", _as_ss(WT) if WTG is None else _as_ss(WTG)), ("WU", _as_ss(WU)), ("Wd", _as_ss(Wd))]
+    blocks = [
+        ("G", Gs),
+        ("WS", _as_ss(WS)),
+        ("WT", _as_ss(WT) if WTG is None else _as_ss(WTG)),
+        ("WU", _as_ss(WU)),
+        ("Wd", _as_ss(Wd)),
+    ]
     present = [(n, s) for n, s in blocks if s is not None]
     for name, s in present:
         if s.ninputs != 1 or s.noutputs != 1:

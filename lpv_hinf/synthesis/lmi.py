@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -45,7 +46,7 @@ from ..analysis.norms import hinf_norm, is_stable
 from ..errors import InfeasibleError, SolverError, SynthesisError
 from .genplant import partition
 from .pole_region import PoleRegion, in_region
-from .scaling import PlantScaling, balancing_transform, scale_plant, unscale_controller
+from .scaling import balancing_transform, scale_plant, unscale_controller
 
 __all__ = ["HinfLmiResult", "hinfsyn_lmi", "lmi_gamma", "SOLVERS"]
 
@@ -56,8 +57,8 @@ SOLVERS: tuple[str, ...] = ("CLARABEL", "SCS", "CVXOPT")
 # ill-conditioned problems (measured on the paper axis; see docs/solvers.md).
 _DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
     "CLARABEL": {},
-    "SCS": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 200_000, "acceleration_lookback": 0},
-    "CVXOPT": {"kktsolver": "robust", "abstol": 1e-10, "reltol": 1e-9, "feastol": 1e-10, "max_iters": 200},
+    "SCS": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 20_000},
+    "CVXOPT": {"kktsolver": "robust", "abstol": 1e-7, "reltol": 1e-6, "feastol": 5e-5, "max_iters": 100},
 }
 
 
@@ -148,12 +149,19 @@ class _Stage1:
         self.eps = cp.Parameter(nonneg=True)
         self.bound = cp.Parameter(nonneg=True)
         if fixed_gamma:
-            self.gamma = cp.Parameter(nonneg=True)
+            # gamma fixed: gamma*g + c enters as one parameter (keeps the problem DPP)
+            self.gamma = None
+            L1 = cp.reshape(self.Phi1 @ cp.vec(self.R, order="F") + self.c1, (m1, m1), order="F")
+            L2 = cp.reshape(self.Phi2 @ cp.vec(self.S, order="F") + self.c2, (m2, m2), order="F")
         else:
             self.gamma = cp.Variable()
-        g = self.gamma
-        L1 = cp.reshape(self.Phi1 @ cp.vec(self.R, order="F") + g * self.g1 + self.c1, (m1, m1), order="F")
-        L2 = cp.reshape(self.Phi2 @ cp.vec(self.S, order="F") + g * self.g2 + self.c2, (m2, m2), order="F")
+            g = self.gamma
+            L1 = cp.reshape(
+                self.Phi1 @ cp.vec(self.R, order="F") + g * self.g1 + self.c1, (m1, m1), order="F"
+            )
+            L2 = cp.reshape(
+                self.Phi2 @ cp.vec(self.S, order="F") + g * self.g2 + self.c2, (m2, m2), order="F"
+            )
         I = np.eye(n)
         if fixed_gamma:
             # Back-off: at a fixed level above the optimum, the solution with
@@ -191,9 +199,7 @@ class _Stage2:
         self.eps = cp.Parameter(nonneg=True)
         self.t = cp.Variable()
         M = cp.reshape(self.Phi @ cp.vec(self.Theta, order="F") + self.psi, (mk, mk), order="F")
-        norm_lmi = cp.bmat(
-            [[self.t * np.eye(nk_out), self.Theta], [self.Theta.T, self.t * np.eye(nk_in)]]
-        )
+        norm_lmi = cp.bmat([[self.t * np.eye(nk_out), self.Theta], [self.Theta.T, self.t * np.eye(nk_in)]])
         self.problem = cp.Problem(cp.Minimize(self.t), [M << -self.eps * np.eye(mk), norm_lmi >> 0])
 
 
@@ -262,9 +268,13 @@ def _stage1_data(M: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 def _solve(problem: cp.Problem, solver: str, options: dict[str, Any]) -> float:
     t0 = time.perf_counter()
     try:
-        problem.solve(solver=solver, **options)
-    except cp.error.SolverError as exc:
-        raise SolverError(f"{solver} failed: {exc}") from None
+        with warnings.catch_warnings():
+            # "solution may be inaccurate": the status says so, and every result is verified
+            warnings.simplefilter("ignore", UserWarning)
+            problem.solve(solver=solver, **options)
+    except (cp.error.SolverError, ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+        # cvxpy wraps most solver failures; CVXOPT can also leak its own arithmetic errors
+        raise SolverError(f"{solver} failed: {type(exc).__name__}: {exc}") from None
     return time.perf_counter() - t0
 
 
@@ -464,8 +474,14 @@ def hinfsyn_lmi(
 
         def mo(Mx, level=None):
             return solve_multiobjective(
-                Mx, region, w0=sc.w0, solver=solver, options=options, eps=eps,
-                gamma_level=level, solve_fn=timed_solve,
+                Mx,
+                region,
+                w0=sc.w0,
+                solver=solver,
+                options=options,
+                eps=eps,
+                gamma_level=level,
+                solve_fn=timed_solve,
             )
 
         try:
@@ -521,9 +537,7 @@ def hinfsyn_lmi(
             )
         norm, _ = hinf_norm(CL)
         if norm > gamma_level * (1.0 + 1e-3):
-            raise SynthesisError(
-                f"closed-loop norm {norm:.6g} exceeds the certified level {gamma_level:.6g}"
-            )
+            raise SynthesisError(f"closed-loop norm {norm:.6g} exceeds the certified level {gamma_level:.6g}")
         if region is not None:
             info["in_region"] = in_region(CL.poles(), region, rtol=1e-3)
     timings["verify"] = time.perf_counter() - t0
@@ -574,9 +588,17 @@ def lmi_gamma(
     return float(g), timings
 
 
-def _set_stage1(prob: _Stage1, d: dict[str, np.ndarray], eps: float, bound: float) -> None:
-    for name in ("Phi1", "g1", "c1", "Phi2", "g2", "c2"):
-        getattr(prob, name).value = d[name]
+def _set_stage1(
+    prob: _Stage1, d: dict[str, np.ndarray], eps: float, bound: float | None, gamma: float | None = None
+) -> None:
+    if gamma is None:
+        for name in ("Phi1", "g1", "c1", "Phi2", "g2", "c2"):
+            getattr(prob, name).value = d[name]
+    else:  # fixed level: the constant terms absorb gamma
+        prob.Phi1.value, prob.Phi2.value = d["Phi1"], d["Phi2"]
+        prob.c1.value = d["c1"] + gamma * d["g1"]
+        prob.c2.value = d["c2"] + gamma * d["g2"]
+        prob.g1.value, prob.g2.value = d["g1"], d["g2"]
     prob.eps.value = eps
     if bound is not None:
         prob.bound.value = bound
@@ -623,8 +645,7 @@ def _well_conditioned(Ms, n, level, R, S, solver, options, eps, bound, timings, 
     t0 = time.perf_counter()
     d1 = _stage1_data(Ms)
     prob = _stage1(n, d1["m1"], d1["m2"], True, bound is not None)
-    _set_stage1(prob, d1, eps, bound)
-    prob.gamma.value = level
+    _set_stage1(prob, d1, eps, bound, gamma=level)
     timings["build"] += time.perf_counter() - t0
     try:
         timings["solve"] += _solve(prob.problem, solver, options)

@@ -37,39 +37,49 @@ With ``N_X`` and ``N_Y`` bases of the null spaces of ``[B2' D12']`` and
     [[X, I], [I, Y]] > 0,
 
 (``N_X`` acts on the ``(x, z)`` rows, ``N_Y`` on the ``(x, w)`` rows, the last
-block is kept whole).  These are LPVTools' X- and Y-conditions written with the
-level ``g`` instead of ``1/g``: ``X`` plays the role of LPVTools' ``X`` (it
-multiplies ``A`` from the right and enters with ``-dX/dt``), ``Y`` that of its
-``Y``.  Unlike Wu's Riccati-form conditions, no orthogonalisation of ``D12`` /
-``D21`` and no rank condition are needed.
+block is kept whole).  When ``D12`` has full column rank the basis is chosen as
+``[[I, 0], [-pinv(D12') B2', U]]``, which keeps the state block whole: the
+conditions are then exactly LPVTools' X- and Y-conditions (``A - B2 C12``,
+``-B2 B2'``, ``A - B12 C2``, ...) written with the level ``g`` instead of ``1/g``
+(``X_LPVTools = X / g``); likewise for ``D21``.  Rank-deficient ``D12`` / ``D21``
+(e.g. the paper axis, ``D12 = 0``) fall back to an orthonormal basis: no rank
+condition is needed.  ``X`` multiplies ``A`` from the right and enters with
+``-dX/dt``, ``Y`` from the left with ``+dY/dt``.
 
 Controller reconstruction
 -------------------------
-The closed-loop Lyapunov matrix ``P_cl`` is built from ``X`` and ``Y`` with
-``P_cl [X; M'] = [I; 0]``, ``M N' = I - X Y`` and a *constant* ``N = I``
-(a constant ``N`` keeps the controller's state coordinates fixed as ``rho``
-moves, so the Lyapunov-derivative term stays exact).  The congruence with
-``[[X, I], [M', 0]]`` turns the closed-loop bounded-real lemma into an LMI that
-is affine in ``Theta~ = [A~ B^; C^ D^]`` with
+The closed-loop Lyapunov matrix is ``P_cl = [[I, Y], [0, N']] [[X, I], [M', 0]]^-1``
+with ``M N' = I - X Y`` and a *constant* ``N`` (the balanced SVD split of
+``I - X Y`` at the central grid point).  A constant ``N`` keeps the controller's
+state coordinates fixed as ``rho`` moves, and then ``dM/dt N' = -dX/dt Y - X dY/dt``
+exactly.  The congruence with ``[[X, I], [M', 0]]`` turns the closed-loop
+bounded-real lemma into an LMI that is affine in ``Theta~ = [A~ B^; C^ D^]``,
 
-    A^ = A~ - (dY/dt) X,
+    [[A X + X A' - dX/dt, A, B1, (C1 X)'], [A', Y A + A'Y + dY/dt, Y B1, C1'],
+     [B1', B1'Y, -g I, D11'], [C1 X, C1, D11, -g I]] + sym(Pt' Theta~ Q) < 0,
+
+with ``A~ = A^ + (dY/dt) X`` and the usual change of variables
+
     A^ = N A_K M' + N B_K C2 X + Y B2 C_K M' + Y (A + B2 D_K C2) X,
     B^ = N B_K + Y B2 D_K,   C^ = C_K M' + D_K C2 X,   D^ = D_K.
 
-At each grid point one small SDP finds ``B^, C^, D^`` and an ``A~`` affine in the
-rate, ``A~(nu) = A~_0 + sum_i nu_i A~_i``, satisfying the closed-loop LMI at all
-rate vertices (with the smallest Frobenius norm, which keeps the controller
-moderate).  The resulting controller is affine in the rate,
+One small SDP (all grid points at once; they are independent) finds at every
+point ``B^, C^, D^`` and an ``A~`` affine in the rate, ``A~(nu) = A~_0 + sum_i
+nu_i A~_i``, satisfying that LMI at all rate vertices, with the smallest norm
+(which keeps the controller moderate).  The controller is then affine in the
+rate, as LPVTools' rate-dependent controller (``rhoDot`` in its tutorial):
 
-    A_K(rho, nu) = A_K(rho) + sum_i nu_i A_K,i(rho),   B_K(rho), C_K(rho), D_K(rho),
+    A_K(rho, nu) = A_K(rho) + sum_i nu_i A_K,i(rho),   B_K(rho), C_K(rho), D_K(rho).
 
-as LPVTools' rate-dependent controller.  :class:`LpvSynResult` returns the
-rate-independent part ``Ak`` (the controller at ``nu = 0``) as *the* controller
--- the usual practice (Wu 1996, LPVTools examples evaluate it at frozen
-points), certified point by point: every frozen closed loop has
-``||T_wz||_inf <= gamma`` -- and the rate coefficients ``Ak_rate`` for
-implementations that measure ``d rho / dt`` and want the full rate-bounded
-guarantee (``info["lpv_gamma_certified"]`` checks it on the grid).
+**What is returned.**  :class:`LpvSynResult` gives the rate-independent part
+``Ak`` (the controller at ``nu = 0``) as *the* controller -- the usual practice
+(a scheduler that does not measure ``d rho / dt``; the frozen-point analysis of
+Wu 1996 and of the LPVTools tutorial).  It is certified point by point: every
+frozen closed loop has ``||T_wz||_inf <= gamma``, re-checked with AB13DD.  The
+rate coefficients ``Ak_rate`` complete it to the rate-dependent controller that
+carries the full rate-bounded guarantee, which is re-checked on the grid
+(``gamma_certified``: the closed-loop LMI evaluated from the recovered
+controller matrices, at every grid point and rate vertex).
 
 Because the reconstruction is done point by point with exact LMIs, it does not
 need ``B2, C2, D12, D21`` to be parameter independent (Wu's and Apkarian-Adams'
@@ -77,15 +87,20 @@ explicit formulas do); they may vary over the grid.
 
 Conditioning
 ------------
-The LMIs are solved after a *constant* diagonal state scaling (SLICOT TB01ID
-balancing of the element-wise envelope of ``[A B; C 0]`` over the grid; a
-parameter-dependent scaling would add a derivative term) and unit scaling of
-the control and measurement channels; the eigenvalues of ``X`` and ``Y`` are
+All coordinate changes are constant over the grid (a parameter-dependent
+change would add derivative terms): the control and measurement channels are
+normalised by their feedthrough (``D12`` columns, ``D21`` rows -- LPVTools'
+orthogonalisation ``u = 280 u~`` in the Wu et al. example), then a diagonal
+state scaling (SLICOT TB01ID balancing of the element-wise envelope of
+``[A B; C 0]`` over the grid, powers of 2) and a frequency scaling ``s = w0 s~``
+(rates ``nu / w0``) are applied, and the eigenvalues of ``X`` and ``Y`` are
 bounded (``bound``) in those coordinates.  The reference case
-``lpvtools_grid_synthesis_wu96`` fails without this scaling.  The level
-returned by the solver is never trusted alone: the LMIs are re-checked with
-``numpy.linalg.eigvalsh`` at the returned point (the certified levels in
-``info``), and every frozen closed loop is re-checked with SLICOT AB13DD.
+``lpvtools_grid_synthesis_wu96`` fails without this diagonal state scaling.
+Near the optimum some directions of ``X`` (states not seen by ``z``) or ``Y``
+(states not driven by ``w``) want to grow without bound; Clarabel then stops
+at "almost solved" iterates, which are accepted because nothing the solver
+returns is trusted alone: the LMIs are re-checked with ``numpy.linalg.eigvalsh``
+at the returned point, and every frozen closed loop with SLICOT AB13DD.
 
 References
 ----------
@@ -124,7 +139,7 @@ import math
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Union
+from typing import Any
 
 import control
 import cvxpy as cp
@@ -151,13 +166,22 @@ __all__ = [
 SDP_SOLVERS: tuple[str, ...] = ("CLARABEL", "SCS", "CVXOPT", "MOSEK")
 
 _DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
-    "CLARABEL": {},
+    # The gridded LPV LMIs are badly conditioned near the optimum (Lyapunov
+    # directions that want to grow without bound): accept Clarabel's
+    # "almost solved" iterates; every returned point is re-checked by
+    # eigenvalues anyway.
+    "CLARABEL": {
+        "reduced_tol_gap_rel": 1e-3,
+        "reduced_tol_gap_abs": 1e-3,
+        "reduced_tol_feas": 1e-6,
+        "reduced_tol_ktratio": 1e-3,
+    },
     "SCS": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 200_000},
     "CVXOPT": {"kktsolver": "robust", "abstol": 1e-10, "reltol": 1e-9, "feastol": 1e-10, "max_iters": 200},
     "MOSEK": {},
 }
 
-Scalar = Union[float, Callable[..., float]]
+Scalar = float | Callable[..., float]
 
 
 # ==========================================================================
@@ -346,12 +370,13 @@ def _call(fn: Scalar, point: Mapping[str, float]) -> float:
     params = sig.parameters.values()
     if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
         return float(fn(**point))
-    names = [
-        p.name for p in params if p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
-    ]
+    kinds = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    names = [p.name for p in params if p.kind in kinds]
     unknown = [nm for nm in names if nm not in point]
     if unknown:
-        raise SynthesisError(f"basis function asks for unknown parameter(s) {unknown}; grid has {list(point)}")
+        raise SynthesisError(
+            f"basis function asks for unknown parameter(s) {unknown}; the grid has {list(point)}"
+        )
     return float(fn(**{nm: point[nm] for nm in names}))
 
 
@@ -386,15 +411,16 @@ def polynomial_basis(name: str, degree: int) -> list[BasisFunction]:
     """``[1, rho, rho^2, ..., rho^degree]`` in the parameter ``name`` (LPVTools tutorial)."""
     if not isinstance(degree, (int, np.integer)) or degree < 0:
         raise SynthesisError(f"polynomial_basis: degree must be an integer >= 0, got {degree!r}")
+
+    def power(k: int) -> Callable[..., float]:
+        return lambda **p: p[name] ** k
+
+    def dpower(k: int) -> Callable[..., float]:
+        return lambda **p: k * p[name] ** (k - 1)
+
     out = [BasisFunction(1.0, {}, "1")]
     for k in range(1, int(degree) + 1):
-        out.append(
-            BasisFunction(
-                (lambda k: lambda **p: p[name] ** k)(k),
-                {name: (lambda k: lambda **p: k * p[name] ** (k - 1))(k)},
-                f"{name}^{k}",
-            )
-        )
+        out.append(BasisFunction(power(k), {name: dpower(k)}, f"{name}^{k}"))
     return out
 
 
@@ -407,7 +433,7 @@ def trigonometric_basis(name: str) -> list[BasisFunction]:
     ]
 
 
-BasisLike = Union[None, Sequence[Union[BasisFunction, tuple]]]
+BasisLike = Sequence[BasisFunction | tuple] | BasisFunction | None
 
 
 def _normalize_basis(basis: BasisLike, names: Sequence[str]) -> list[BasisFunction]:
@@ -495,7 +521,9 @@ def _normalize_rates(rate_bounds: Any, names: Sequence[str]) -> np.ndarray:
     return out
 
 
-def _rate_vertices(rates: np.ndarray, dFs: Sequence[np.ndarray], names: Sequence[str]) -> tuple[list[int], np.ndarray]:
+def _rate_vertices(
+    rates: np.ndarray, dFs: Sequence[np.ndarray], names: Sequence[str]
+) -> tuple[list[int], np.ndarray]:
     """Parameters whose rate enters the LMIs and the vertices of their rate box.
 
     Returns the indices of the rate-dependent parameters and a ``(nv, npar)``
@@ -589,6 +617,15 @@ def _resolve_scaling(scale: Any, A: np.ndarray, B: np.ndarray, C: np.ndarray) ->
     if d.size != n or not np.all(np.isfinite(d)) or np.any(d <= 0):
         raise SynthesisError(f"scale must be a positive finite vector of length {n}, got {scale!r}")
     return d
+
+
+def _frequency_scale(A: np.ndarray) -> float:
+    """``w0``: power of 2 nearest the geometric mean of the extreme pole moduli over the grid."""
+    ev = np.abs(np.concatenate([np.linalg.eigvals(a) for a in A]))
+    ev = ev[ev > 1e-9 * max(1.0, float(ev.max(initial=0.0)))]
+    if ev.size == 0:
+        return 1.0
+    return float(2.0 ** np.round(0.5 * (np.log2(ev.min()) + np.log2(ev.max()))))
 
 
 def _null(M: np.ndarray) -> np.ndarray:
@@ -686,6 +723,11 @@ class LpvNormResult:
         vertices), independently of the solver's tolerance.
     gamma_solver : float
         The level the solver returned.
+    frozen_norms : ndarray
+        ``grid_shape``: H-infinity norm (SLICOT AB13DD) of every frozen model,
+        a lower bound of the LPV gain when constant trajectories are allowed.
+    max_frozen_norm : float
+        Their maximum (``<= gamma``).
     X_blocks : list of ndarray
         Coefficients ``X_k`` of ``X(rho) = sum_k f_k(rho) X_k`` (original state
         coordinates).
@@ -705,6 +747,8 @@ class LpvNormResult:
 
     gamma: float
     gamma_solver: float
+    frozen_norms: np.ndarray
+    max_frozen_norm: float
     X_blocks: list[np.ndarray]
     X: np.ndarray
     basis: list[BasisFunction]
@@ -795,36 +839,70 @@ def lpv_norm(
     t0 = time.perf_counter()
     A, B, C, D = sys._flat()
     n, m, p, N = sys.nstates, sys.ninputs, sys.noutputs, sys.npoints
+    # Frozen-point norms (AB13DD): a lower bound of the LPV gain, and its scale.
+    frozen = np.array([_hinf(A[j], B[j], C[j], D[j]) for j in range(N)])
+    if not np.all(np.isfinite(frozen)):
+        bad = np.unravel_index(int(np.argmax(~np.isfinite(frozen))), sys.grid_shape)
+        raise InfeasibleError(f"A is not stable at grid point {bad}: the LPV gain is unbounded")
     d = _resolve_scaling(scale, A, B, C)
-    As = A * d[None, None, :] / d[None, :, None]  # diag(d)^-1 A diag(d)
-    Bs = B / d[None, :, None]
-    Cs = C * d[None, None, :]
+    w0 = _frequency_scale(A) if scale is not False else 1.0
+    # Gain normalisation: B, C / sqrt(a), D / a with a ~ the largest frozen norm, so that the
+    # level of the LMIs is ~ 1 (gamma = a * g~, X unchanged).
+    a = 1.0
+    if scale is not False:
+        crude = max(
+            float(np.linalg.norm(C[j], 2) * np.linalg.norm(B[j], 2) / max(np.linalg.norm(A[j], 2), 1e-300))
+            + float(np.linalg.norm(D[j], 2))
+            for j in range(N)
+        )
+        fmax = float(np.max(frozen))
+        a = fmax if fmax > 1e-3 * crude else (crude if crude > 0 else 1.0)
+    sw = 1.0 / math.sqrt(w0 * a)
+    # x = diag(d) x~ and s = w0 s~ (the rates become nu / w0); X~ = diag(d) X diag(d).
+    As = A * d[None, None, :] / d[None, :, None] / w0
+    Bs = B / d[None, :, None] * sw
+    Cs = C * d[None, None, :] * sw
+    D = D / a
+    verts_s = verts / w0
 
     nb = len(bas)
     Xk = [cp.Variable((n, n), symmetric=True) for _ in range(nb)]
+    z = cp.hstack([cp.vec(x, order="F") for x in Xk])
     g = cp.Variable()
-    In, Im, Ip = np.eye(n), np.eye(m), np.eye(p)
+    In = np.eye(n)
+    mk = n + m + p
+    E1 = np.zeros((mk, n))
+    E1[:n] = np.eye(n)
+    E2 = np.zeros((mk, m))
+    E2[n:n + m] = np.eye(m)
+    phig = -np.diag(np.r_[np.zeros(n), np.ones(m + p)]).ravel(order="F")
     cons = []
-    lmi_data = []  # (j, rate coefficient vector) for the certificate
+    maps = []  # (Phi, c) of every LMI, for the certificate
     for j in range(N):
         X = sum(F[k, j] * Xk[k] for k in range(nb))
         cons.append(X >> eps * In)
         if bound is not None:
             cons.append(X << bound * In)
+        # vec of [[A'X + X A, X B, C'], [B'X, 0, D'], [C, D, 0]] and of the rate term E1 Xd E1'.
+        PhiG = (
+            np.kron(E1 @ As[j].T, E1) + np.kron(E1, E1 @ As[j].T) + np.kron(E2 @ Bs[j].T, E1)
+            + np.kron(E1, E2 @ Bs[j].T)
+        )
+        PhiH = np.kron(E1, E1)
+        cmat = np.zeros((mk, mk))
+        cmat[n + m:, :n] = Cs[j]
+        cmat[n + m:, n:n + m] = D[j]
+        c = (cmat + cmat.T).ravel(order="F")
         seen = set()
-        for v in verts:
+        for v in verts_s:
             coef = dF[:, :, j] @ v  # d f_k / dt at this vertex
             key = tuple(np.round(coef, 14))
             if key in seen:
                 continue
             seen.add(key)
-            lmi_data.append((j, coef))
-            Xd = sum(coef[k] * Xk[k] for k in range(nb) if coef[k] != 0.0)
-            M11 = As[j].T @ X + X @ As[j]
-            if not isinstance(Xd, int):
-                M11 = M11 + Xd
-            M = cp.bmat([[M11, X @ Bs[j], Cs[j].T], [Bs[j].T @ X, -g * Im, D[j].T], [Cs[j], D[j], -g * Ip]])
-            cons.append(_sym(M) << -eps * np.eye(n + m + p))
+            Phi = np.hstack([F[k, j] * PhiG + coef[k] * PhiH for k in range(nb)])
+            maps.append((Phi, c))
+            cons.append(_sym(_unvec(Phi @ z + g * phig + c, mk)) << -eps * np.eye(mk))
     prob = cp.Problem(cp.Minimize(g), cons)
     build = time.perf_counter() - t0
     solve_time = _solve(prob, solver, options)
@@ -835,36 +913,32 @@ def lpv_norm(
         )
     if not _ok(prob) or g.value is None:
         raise SolverError(f"{solver} returned no usable solution (status {prob.status})")
-    Xv = [0.5 * (x.value + x.value.T) for x in Xk]
-    # Certificate: smallest level at which every LMI holds for the returned X.
-    blocks = []
-    Xgrid_s = np.einsum("kj,kab->jab", F, np.array(Xv))
-    if np.min([np.linalg.eigvalsh(Xgrid_s[j])[0] for j in range(N)]) <= 0:
+    Xv = np.array([0.5 * (x.value + x.value.T) for x in Xk])
+    # Certificate: the smallest level at which every LMI holds for the returned X.
+    Xgrid_s = np.einsum("kj,kab->jab", F, Xv)
+    if min(np.linalg.eigvalsh(Xgrid_s[j])[0] for j in range(N)) <= 0:
         raise SolverError(f"{solver} returned a Lyapunov matrix that is not positive definite on the grid")
-    G = np.zeros((n + m + p, n + m + p))
-    G[n:, n:] = np.eye(m + p)
-    for j, coef in lmi_data:
-        X = Xgrid_s[j]
-        Xd = np.einsum("k,kab->ab", coef, np.array(Xv))
-        M0 = np.block(
-            [
-                [As[j].T @ X + X @ As[j] + Xd, X @ Bs[j], Cs[j].T],
-                [Bs[j].T @ X, np.zeros((m, m)), D[j].T],
-                [Cs[j], D[j], np.zeros((p, p))],
-            ]
-        )
-        blocks.append((M0, G))
-    gamma = _min_level(blocks, float(g.value))
+    zv = np.concatenate([x.ravel(order="F") for x in Xv])
+    G = -_unvec(phig, mk)
+    gamma = _min_level([(_unvec(Phi @ zv + c, mk), G) for Phi, c in maps], float(g.value))
     if not math.isfinite(gamma):
         raise SolverError(f"{solver} returned a point that fails the LMI check (status {prob.status})")
-    Dm = np.diag(d)
-    # X~ = T' X T with T = diag(d)  =>  X = T^-T X~ T^-1
-    X_blocks = [Xv_k / np.outer(d, d) for Xv_k in Xv]
+    # X~ = T' X T with T = diag(d)  =>  X = T^-T X~ T^-1; the frequency and gain
+    # normalisations leave X unchanged in the original bounded-real LMI.
+    X_blocks = [x / np.outer(d, d) for x in Xv]
     Xgrid = np.einsum("kj,kab->jab", F, np.array(X_blocks)).reshape(sys.grid_shape + (n, n))
-    info = {"state_scaling": d, "build_time": build, "n_lmis": len(lmi_data), "T": Dm}
+    info = {
+        "state_scaling": d,
+        "frequency_scaling": w0,
+        "gain_scaling": a,
+        "build_time": build,
+        "n_lmis": len(maps),
+    }
     return LpvNormResult(
-        gamma=float(gamma),
-        gamma_solver=float(g.value),
+        gamma=float(gamma * a),
+        gamma_solver=float(g.value) * a,
+        frozen_norms=frozen.reshape(sys.grid_shape),
+        max_frozen_norm=float(np.max(frozen)),
         X_blocks=X_blocks,
         X=Xgrid,
         basis=bas,
@@ -894,11 +968,21 @@ class LpvSynResult:
     Attributes
     ----------
     gamma : float
-        The level the controller is built for, ``(1 + backoff) * gamma_opt``
-        (LPVTools' ``Gamma`` with its BackOff method).  Every frozen closed
-        loop has ``||T_wz||_inf <= gamma`` (checked, see ``frozen_norms``).
+        The LMI level the controller is built for, ``(1 + backoff) *
+        gamma_opt`` (LPVTools' ``Gamma`` with its BackOff method): the
+        induced L2-gain bound of the closed loop with the rate-dependent
+        controller on the grid and the rate box.  Checked independently:
+        every frozen closed loop has ``||T_wz||_inf <= gamma`` (AB13DD, see
+        ``frozen_norms``; a violation raises).
     gamma_opt : float
         The smallest level the LMIs were found feasible for (solver value).
+    gamma_certified : float
+        The level at which the closed-loop rate-bounded LMI holds for the
+        returned controller and the closed-loop Lyapunov matrix built from
+        ``X, Y``, re-checked by eigenvalues at every grid point and rate
+        vertex (equal to ``gamma`` up to solver round-off for a
+        well-conditioned reconstruction; large or ``inf`` near the optimum,
+        ``backoff = 0``, where that Lyapunov matrix is nearly singular).
     Ak, Bk, Ck, Dk : ndarray
         The rate-independent controller (the controller at ``nu = 0``).
     Ak_rate : ndarray
@@ -932,6 +1016,7 @@ class LpvSynResult:
 
     gamma: float
     gamma_opt: float
+    gamma_certified: float
     Ak: np.ndarray
     Bk: np.ndarray
     Ck: np.ndarray
@@ -952,7 +1037,9 @@ class LpvSynResult:
     timings: dict[str, float] = field(default_factory=dict)
     info: dict[str, Any] = field(default_factory=dict)
 
-    def controller_at(self, index: tuple[int, ...] | int, rate: Mapping[str, float] | None = None) -> control.StateSpace:
+    def controller_at(
+        self, index: tuple[int, ...] | int, rate: Mapping[str, float] | None = None
+    ) -> control.StateSpace:
         """The controller at a grid index, frozen (``rate=None``) or at a rate ``{name: nu}``."""
         gshape = self.Ak.shape[:-2]
         if isinstance(index, (int, np.integer)):
@@ -973,7 +1060,9 @@ def _partition(sys: GriddedLPV, nmeas: Any, ncon: Any) -> dict[str, np.ndarray]:
     nmeas, ncon = int(nmeas), int(ncon)
     m, p = sys.ninputs, sys.noutputs
     if ncon >= m + 1 or nmeas >= p + 1:
-        raise SynthesisError(f"bad partition: plant has {m} inputs and {p} outputs, ncon={ncon}, nmeas={nmeas}")
+        raise SynthesisError(
+            f"bad partition: the plant has {m} inputs and {p} outputs, ncon={ncon}, nmeas={nmeas}"
+        )
     nw, nz = m - ncon, p - nmeas
     A, B, C, D = sys._flat()
     return {
@@ -989,56 +1078,147 @@ def _partition(sys: GriddedLPV, nmeas: Any, ncon: Any) -> dict[str, np.ndarray]:
     }
 
 
-def _scale_synthesis(M: dict[str, np.ndarray], scale: bool) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """Constant diagonal state scaling and unit scaling of ``u`` and ``y``."""
+def _channel_scaling(Dm: np.ndarray, Bm: np.ndarray, axis: int) -> np.ndarray:
+    """Diagonal scaling of control (``axis=1``: columns) or measurement (``axis=0``: rows) channels.
+
+    Each channel is normalised by the largest (over the grid) norm of its
+    feedthrough (``D12`` column / ``D21`` row), so that the feedthrough is
+    ~ orthonormal as in LPVTools' orthogonalisation; a channel without
+    feedthrough is normalised by its ``B2`` column / ``C2`` row instead.
+    """
+    red = 1 if axis == 1 else 2
+    dn = np.sqrt(np.max(np.sum(Dm**2, axis=red), axis=0)) if Dm.size else np.zeros(Bm.shape[3 - red])
+    bn = np.sqrt(np.max(np.sum(Bm**2, axis=red), axis=0))
+    ref = np.where(dn > 1e-12 * np.maximum(bn, 1e-300), dn, bn)
+    return 1.0 / np.where(ref > 0, ref, 1.0)
+
+
+def _scale_synthesis(
+    M: dict[str, np.ndarray], scale: Any
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Conditioning of the gridded plant (all transformations constant over the grid).
+
+    ``u = du * u~`` and ``y~ = dy * y`` (diagonal, :func:`_channel_scaling`),
+    a diagonal state scaling ``x = diag(d) x~`` (TB01ID on the envelope of
+    ``[A B; C 0]`` of the channel-normalised plant, rounded to powers of 2)
+    and a frequency scaling ``s = w0 s~`` (the geometric mean of the extreme
+    pole moduli over the grid); the rates scale as ``nu~ = nu / w0``.
+    """
     A = M["A"]
-    n = A.shape[-1]
-    B = np.concatenate([M["B1"], M["B2"]], axis=2)
-    C = np.concatenate([M["C1"], M["C2"]], axis=1)
-    d = _resolve_scaling(scale, A, B, C)
-    S = {
-        "A": A * d[None, None, :] / d[None, :, None],
-        "B1": M["B1"] / d[None, :, None],
-        "B2": M["B2"] / d[None, :, None],
-        "C1": M["C1"] * d[None, None, :],
-        "C2": M["C2"] * d[None, None, :],
-        "D11": M["D11"],
-        "D12": M["D12"],
-        "D21": M["D21"],
-    }
-    if scale is not False:
-        cu = np.sqrt(np.max(np.sum(S["B2"] ** 2, axis=1) + np.sum(S["D12"] ** 2, axis=1), axis=0))
-        ry = np.sqrt(np.max(np.sum(S["C2"] ** 2, axis=2) + np.sum(S["D21"] ** 2, axis=2), axis=0))
-        du = 1.0 / np.where(cu > 0, cu, 1.0)
-        dy = 1.0 / np.where(ry > 0, ry, 1.0)
-    else:
+    if scale is False or scale is None:
         du = np.ones(M["B2"].shape[2])
         dy = np.ones(M["C2"].shape[1])
-    S["B2"] = S["B2"] * du[None, None, :]
-    S["D12"] = S["D12"] * du[None, None, :]
-    S["C2"] = dy[None, :, None] * S["C2"]
-    S["D21"] = dy[None, :, None] * S["D21"]
-    return S, {"d": d, "du": du, "dy": dy}
+        w0 = 1.0
+    else:
+        du = _channel_scaling(M["D12"], M["B2"], axis=1)
+        dy = _channel_scaling(M["D21"], M["C2"], axis=0)
+        w0 = _frequency_scale(A)
+    B2 = M["B2"] * du[None, None, :]
+    D12 = M["D12"] * du[None, None, :]
+    C2 = dy[None, :, None] * M["C2"]
+    D21 = dy[None, :, None] * M["D21"]
+    if scale is True:
+        B = np.concatenate([M["B1"], B2], axis=2)
+        C = np.concatenate([M["C1"], C2], axis=1)
+        d = _state_scaling(A, B, C)
+        d = 2.0 ** np.round(np.log2(d))
+    else:
+        d = _resolve_scaling(scale, A, M["B1"], M["C1"])
+    sw = 1.0 / math.sqrt(w0)
+    S = {
+        "A": A * d[None, None, :] / d[None, :, None] / w0,
+        "B1": M["B1"] / d[None, :, None] * sw,
+        "B2": B2 / d[None, :, None] * sw,
+        "C1": M["C1"] * d[None, None, :] * sw,
+        "C2": C2 * d[None, None, :] * sw,
+        "D11": M["D11"],
+        "D12": D12,
+        "D21": D21,
+    }
+    return S, {"d": d, "du": du, "dy": dy, "w0": w0}
+
+
+def _unvec(v: Any, m: int) -> Any:
+    """Column-major reshape of a length ``m*m`` vector to ``(m, m)`` (numpy or cvxpy)."""
+    if isinstance(v, np.ndarray):
+        return v.reshape(m, m, order="F")
+    return cp.reshape(v, (m, m), order="F")
+
+
+def _x_lmi_maps(A, B1, C1, D11, W, nz, nw):
+    """``vec(L) = Phi_G vec(X) - Phi_H vec(dX/dt) + g phi_g + c`` for the X-condition.
+
+    ``L = W' [[A X + X A' - dX/dt, X C1', B1], [C1 X, -g I, D11], [B1', D11', -g I]] W``
+    with the rows of ``W`` ordered ``(x, z, w)``.
+    """
+    n = A.shape[0]
+    Wx, Wz, Ww = W[:n], W[n:n + nz], W[n + nz:]
+    PhiG = (
+        np.kron(Wx.T, Wx.T @ A) + np.kron(Wx.T @ A, Wx.T)
+        + np.kron(Wz.T @ C1, Wx.T) + np.kron(Wx.T, Wz.T @ C1)
+    )
+    PhiH = np.kron(Wx.T, Wx.T)
+    phig = -(Wz.T @ Wz + Ww.T @ Ww).ravel(order="F")
+    K = Wx.T @ B1 @ Ww + Wz.T @ D11 @ Ww
+    c = (K + K.T).ravel(order="F")
+    return PhiG, PhiH, phig, c
+
+
+def _y_lmi_maps(A, B1, C1, D11, W, nw, nz):
+    """``vec(L) = Phi_G vec(Y) + Phi_H vec(dY/dt) + g phi_g + c`` for the Y-condition.
+
+    ``L = W' [[A'Y + Y A + dY/dt, Y B1, C1'], [B1'Y, -g I, D11'], [C1, D11, -g I]] W``
+    with the rows of ``W`` ordered ``(x, w, z)``.
+    """
+    n = A.shape[0]
+    Vx, Vw, Vz = W[:n], W[n:n + nw], W[n + nw:]
+    PhiG = (
+        np.kron(Vx.T, Vx.T @ A.T) + np.kron(Vx.T @ A.T, Vx.T) + np.kron(Vw.T @ B1.T, Vx.T)
+        + np.kron(Vx.T, Vw.T @ B1.T)
+    )
+    PhiH = np.kron(Vx.T, Vx.T)
+    phig = -(Vw.T @ Vw + Vz.T @ Vz).ravel(order="F")
+    K = Vx.T @ C1.T @ Vz + Vw.T @ D11.T @ Vz
+    c = (K + K.T).ravel(order="F")
+    return PhiG, PhiH, phig, c
 
 
 class _Projected:
-    """The rate-bounded projected LMIs in ``X(rho), Y(rho)`` on the grid (cvxpy)."""
+    """The rate-bounded projected LMIs in ``X(rho), Y(rho)`` on the grid (cvxpy).
+
+    Every LMI is written ``vec(L) = Phi z + g phi_g + c`` with ``z`` the stacked
+    ``vec`` of the basis coefficients (fast to compile; the same numeric maps
+    serve the eigenvalue certificate).  Two uses, two compiled problems (a
+    single template would need a finite upper bound on ``g`` in the first
+    stage, which ruins the solver's scaling):
+
+    * ``fixed_level=False``: ``minimize(g)`` with every LMI ``<= -eps I``;
+    * ``fixed_level=True`` (back-off): ``g = level`` and ``maximize(t)``, the
+      common margin of all LMIs and of the coupling constraint, ``t <= 1``.
+    """
 
     def __init__(self, S, Fx, dFx, Fy, dFy, verts, *, fixed_level: bool, bound: float | None) -> None:
         A, B1, C1, D11 = S["A"], S["B1"], S["C1"], S["D11"]
         N, n = A.shape[0], A.shape[1]
         nw, nz = B1.shape[2], C1.shape[1]
-        self.Xk = [cp.Variable((n, n), symmetric=True) for _ in range(Fx.shape[0])]
-        self.Yk = [cp.Variable((n, n), symmetric=True) for _ in range(Fy.shape[0])]
+        nbx, nby = Fx.shape[0], Fy.shape[0]
+        self.Xk = [cp.Variable((n, n), symmetric=True) for _ in range(nbx)]
+        self.Yk = [cp.Variable((n, n), symmetric=True) for _ in range(nby)]
+        zx = cp.hstack([cp.vec(x, order="F") for x in self.Xk])
+        zy = cp.hstack([cp.vec(y, order="F") for y in self.Yk])
+        self.fixed_level = fixed_level
         self.eps = cp.Parameter(nonneg=True)
-        self.level = cp.Parameter(pos=True) if fixed_level else cp.Variable()
-        self.t = cp.Variable() if fixed_level else None
-        g = self.level
-        margin = self.t if fixed_level else self.eps
+        if fixed_level:
+            self.g = cp.Parameter(pos=True)
+            self.t = cp.Variable()
+        else:
+            self.g = cp.Variable()
+            self.t = self.eps
+        g, t = self.g, self.t
         I = np.eye(n)
-        cons: list[cp.Constraint] = []
-        self.x_lmis: list[tuple[int, np.ndarray]] = []
-        self.y_lmis: list[tuple[int, np.ndarray]] = []
+        cons: list[cp.Constraint] = [self.t <= 1.0] if fixed_level else []
+        #: numeric maps (kind, point, Phi, phi_g, c, size) of every LMI, for the certificate
+        self.maps: list[tuple[str, int, np.ndarray, np.ndarray, np.ndarray, int]] = []
         self.NX, self.NY = [], []
 
         def comb(coefs, mats):
@@ -1052,117 +1232,43 @@ class _Projected:
             self.NY.append(NY)
             WX = la.block_diag(NX, np.eye(nw))
             WY = la.block_diag(NY, np.eye(nz))
+            if not np.any(Fx[:, j] != 0) or not np.any(Fy[:, j] != 0):
+                raise SynthesisError(f"every basis function of X (or Y) vanishes at grid point {j}")
+            for kind, W, F, dF, z, lmi_map in (
+                ("X", WX, Fx, dFx, zx, _x_lmi_maps(A[j], B1[j], C1[j], D11[j], WX, nz, nw)),
+                ("Y", WY, Fy, dFy, zy, _y_lmi_maps(A[j], B1[j], C1[j], D11[j], WY, nw, nz)),
+            ):
+                PhiG, PhiH, phig, c = lmi_map
+                sign = -1.0 if kind == "X" else 1.0
+                m = W.shape[1]
+                seen: set = set()
+                for v in verts:
+                    coef = dF[:, :, j] @ v
+                    key = tuple(np.round(coef, 14))
+                    if key in seen:
+                        continue
+                    seen.add(key)
+                    Phi = np.hstack([F[k, j] * PhiG + sign * coef[k] * PhiH for k in range(F.shape[0])])
+                    self.maps.append((kind, j, Phi, phig, c, m))
+                    L = _unvec(Phi @ z + g * phig + c, m)
+                    cons.append(_sym(L) << -t * np.eye(m))
             X = comb(Fx[:, j], self.Xk)
             Y = comb(Fy[:, j], self.Yk)
-            if X is None or Y is None:
-                raise SynthesisError(f"every basis function of X (or Y) vanishes at grid point {j}")
-            seen = set()
-            for v in verts:
-                c = dFx[:, :, j] @ v
-                key = tuple(np.round(c, 14))
-                if key in seen:
-                    continue
-                seen.add(key)
-                self.x_lmis.append((j, c))
-                Xd = comb(c, self.Xk)
-                M11 = A[j] @ X + X @ A[j].T
-                if Xd is not None:
-                    M11 = M11 - Xd
-                Mx = cp.bmat(
-                    [
-                        [M11, X @ C1[j].T, B1[j]],
-                        [C1[j] @ X, -g * np.eye(nz), D11[j]],
-                        [B1[j].T, D11[j].T, -g * np.eye(nw)],
-                    ]
-                )
-                L = WX.T @ _sym(Mx) @ WX
-                cons.append(_sym(L) << -margin * np.eye(L.shape[0]))
-            seen = set()
-            for v in verts:
-                c = dFy[:, :, j] @ v
-                key = tuple(np.round(c, 14))
-                if key in seen:
-                    continue
-                seen.add(key)
-                self.y_lmis.append((j, c))
-                Yd = comb(c, self.Yk)
-                M11 = A[j].T @ Y + Y @ A[j]
-                if Yd is not None:
-                    M11 = M11 + Yd
-                My = cp.bmat(
-                    [
-                        [M11, Y @ B1[j], C1[j].T],
-                        [B1[j].T @ Y, -g * np.eye(nw), D11[j].T],
-                        [C1[j], D11[j], -g * np.eye(nz)],
-                    ]
-                )
-                L = WY.T @ _sym(My) @ WY
-                cons.append(_sym(L) << -margin * np.eye(L.shape[0]))
             cpl = cp.bmat([[X, I], [I, Y]])
-            cons.append(_sym(cpl) >> (margin if fixed_level else 0.0) * np.eye(2 * n))
+            cons.append(_sym(cpl) >> t * np.eye(2 * n))
             if bound is not None:
                 cons += [X << bound * I, Y << bound * I]
-        if fixed_level:
-            cons.append(self.t <= 1.0)
-            self.problem = cp.Problem(cp.Maximize(self.t), cons)
-        else:
-            self.problem = cp.Problem(cp.Minimize(g), cons)
+        self.problem = cp.Problem(cp.Maximize(self.t) if fixed_level else cp.Minimize(self.g), cons)
 
-
-def _projected_certificate(S, Fx, dFx, Fy, dFy, Xv, Yv, x_lmis, y_lmis, NXs, NYs, start) -> float:
-    """Smallest level at which the projected LMIs hold for fixed ``X, Y`` (eigenvalue check)."""
-    A, B1, C1, D11 = S["A"], S["B1"], S["C1"], S["D11"]
-    n = A.shape[1]
-    nw, nz = B1.shape[2], C1.shape[1]
-    blocks = []
-    for j, c in x_lmis:
-        X = np.einsum("k,kab->ab", Fx[:, j], Xv)
-        Xd = np.einsum("k,kab->ab", c, Xv)
-        M0 = np.block(
-            [
-                [A[j] @ X + X @ A[j].T - Xd, X @ C1[j].T, B1[j]],
-                [C1[j] @ X, np.zeros((nz, nz)), D11[j]],
-                [B1[j].T, D11[j].T, np.zeros((nw, nw))],
-            ]
-        )
-        G = la.block_diag(np.zeros((n, n)), np.eye(nz), np.eye(nw))
-        W = la.block_diag(NXs[j], np.eye(nw))
-        blocks.append((W.T @ M0 @ W, W.T @ G @ W))
-    for j, c in y_lmis:
-        Y = np.einsum("k,kab->ab", Fy[:, j], Yv)
-        Yd = np.einsum("k,kab->ab", c, Yv)
-        M0 = np.block(
-            [
-                [A[j].T @ Y + Y @ A[j] + Yd, Y @ B1[j], C1[j].T],
-                [B1[j].T @ Y, np.zeros((nw, nw)), D11[j].T],
-                [C1[j], D11[j], np.zeros((nz, nz))],
-            ]
-        )
-        G = la.block_diag(np.zeros((n, n)), np.eye(nw), np.eye(nz))
-        W = la.block_diag(NYs[j], np.eye(nz))
-        blocks.append((W.T @ M0 @ W, W.T @ G @ W))
-    return _min_level(blocks, start)
-
-
-class _Reconstruction:
-    """Per-grid-point SDP for ``Theta~ = [A~_0 B^; C^ D^]`` and ``A~_i`` (compiled once)."""
-
-    def __init__(self, n: int, nw: int, nz: int, nu: int, ny: int, nrate: int, nv: int) -> None:
-        self.n, self.nw, self.nz, self.nu, self.ny, self.nrate, self.nv = n, nw, nz, nu, ny, nrate, nv
-        mk = 2 * n + nw + nz
-        self.mk = mk
-        self.Theta = cp.Variable((n + nu, n + ny))
-        self.Ai = [cp.Variable((n, n)) for _ in range(nrate)]
-        theta = cp.hstack([cp.vec(self.Theta, order="F")] + [cp.vec(a, order="F") for a in self.Ai])
-        self.ntheta = (n + nu) * (n + ny) + nrate * n * n
-        self.Phi = [cp.Parameter((mk * mk, self.ntheta)) for _ in range(nv)]
-        self.psi = [cp.Parameter(mk * mk) for _ in range(nv)]
-        self.eps = cp.Parameter(nonneg=True)
-        cons = []
-        for v in range(nv):
-            Mv = cp.reshape(self.Phi[v] @ theta + self.psi[v], (mk, mk), order="F")
-            cons.append(_sym(Mv) << -self.eps * np.eye(mk))
-        self.problem = cp.Problem(cp.Minimize(cp.norm(theta, 2)), cons)
+    def certificate(self, Xv: np.ndarray, Yv: np.ndarray, start: float) -> float:
+        """Smallest level at which every projected LMI holds for fixed ``X, Y`` (eigenvalues)."""
+        zx = np.concatenate([x.ravel(order="F") for x in Xv])
+        zy = np.concatenate([y.ravel(order="F") for y in Yv])
+        blocks = []
+        for kind, _, Phi, phig, c, m in self.maps:
+            z = zx if kind == "X" else zy
+            blocks.append((_unvec(Phi @ z + c, m), -_unvec(phig, m)))
+        return _min_level(blocks, start)
 
 
 def _vec_sym_map(Pt: np.ndarray, Q: np.ndarray, mk: int) -> np.ndarray:
@@ -1172,63 +1278,117 @@ def _vec_sym_map(Pt: np.ndarray, Q: np.ndarray, mk: int) -> np.ndarray:
     return K1 + K1[idx]
 
 
-def _reconstruct_point(rec: _Reconstruction, Sj, X, Y, Xds, Yds, verts_used, level, eps, solver, options):
-    """Controller at one grid point (scaled coordinates).
+class _PointReconstruction:
+    """The closed-loop LMIs at one grid point, affine in ``Theta~ = [A~_0 B^; C^ D^]`` and ``A~_i``.
 
-    ``Xds[i]``, ``Yds[i]`` are ``dX/d rho_i``, ``dY/d rho_i`` for the
-    rate-dependent parameters; ``verts_used`` the rate vertices restricted to
-    them.  Returns ``AK0, [AK_i], BK, CK, DK`` or ``None``.
+    After the congruence with ``diag([[X, I], [M', 0]], I, I)`` the
+    rate-bounded bounded-real lemma of the closed loop reads, at a rate
+    vertex ``nu``,
+
+        [[A X + X A' - dX/dt, A,            B1,    (C1 X)'],
+         [A',                 Y A + A'Y + dY/dt, Y B1, C1'],
+         [B1',                B1'Y,         -g I,  D11'   ],
+         [C1 X,               C1,           D11,   -g I   ]]
+        + sym(Pt' [A~(nu) B^; C^ D^] Q)  <=  -eps I
+
+    with ``Pt' = [0 B2; I 0; 0 0; 0 D12]``, ``Q = [I 0 0 0; 0 C2 D21 0]`` and
+    ``A~(nu) = A~_0 + sum_i nu_i A~_i``.
     """
-    A, B1, B2, C1, C2 = Sj["A"], Sj["B1"], Sj["B2"], Sj["C1"], Sj["C2"]
-    D11, D12, D21 = Sj["D11"], Sj["D12"], Sj["D21"]
-    n, nw, nz, nu, ny = rec.n, rec.nw, rec.nz, rec.nu, rec.ny
-    mk = rec.mk
-    Z = np.zeros
-    Psi0 = np.block(
-        [
-            [A @ X + X @ A.T, A, B1, (C1 @ X).T],
-            [A.T, Y @ A + A.T @ Y, Y @ B1, C1.T],
-            [B1.T, B1.T @ Y, -level * np.eye(nw), D11.T],
-            [C1 @ X, C1, D11, -level * np.eye(nz)],
-        ]
-    )
-    Pt = np.block([[Z((n, n)), B2], [np.eye(n), Z((n, nu))], [Z((nw, n)), Z((nw, nu))], [Z((nz, n)), D12]])
-    Q = np.block([[np.eye(n), Z((n, n)), Z((n, nw)), Z((n, nz))], [Z((ny, n)), C2, D21, Z((ny, nz))]])
-    Phi_theta = _vec_sym_map(Pt, Q, mk)
-    # A~_i enters as nu_i * [0 ... ; A~_i 0 ...] in block (2, 1) (+ transpose).
-    Pa = np.zeros((mk, n))
-    Pa[n:2 * n] = np.eye(n)
-    Qa = np.zeros((n, mk))
-    Qa[:, :n] = np.eye(n)
-    Phi_a = _vec_sym_map(Pa, Qa, mk)
-    for v in range(rec.nv):
-        nu_v = verts_used[v] if rec.nrate else np.zeros(0)
-        Psi = Psi0.copy()
-        for i in range(rec.nrate):
-            Psi[:n, :n] -= nu_v[i] * Xds[i]
-            Psi[n:2 * n, n:2 * n] += nu_v[i] * Yds[i]
-        rec.Phi[v].value = np.hstack([Phi_theta] + [nu_v[i] * Phi_a for i in range(rec.nrate)])
-        rec.psi[v].value = Psi.ravel(order="F")
-    rec.eps.value = eps
+
+    def __init__(self, Sj, X, Y, Xds, Yds, verts_used, level, eps) -> None:
+        A, B1, B2, C1, C2 = Sj["A"], Sj["B1"], Sj["B2"], Sj["C1"], Sj["C2"]
+        D11, D12, D21 = Sj["D11"], Sj["D12"], Sj["D21"]
+        n, nw, nz, nu, ny = A.shape[0], B1.shape[1], C1.shape[0], B2.shape[1], C2.shape[0]
+        self.n, self.nrate = n, len(Xds)
+        self.data = (A, B2, C2, X, Y, Yds)
+        mk = 2 * n + nw + nz
+        Z = np.zeros
+        Psi0 = np.block(
+            [
+                [A @ X + X @ A.T, A, B1, (C1 @ X).T],
+                [A.T, Y @ A + A.T @ Y, Y @ B1, C1.T],
+                [B1.T, B1.T @ Y, -level * np.eye(nw), D11.T],
+                [C1 @ X, C1, D11, -level * np.eye(nz)],
+            ]
+        )
+        Pt = np.block(
+            [[Z((n, n)), B2], [np.eye(n), Z((n, nu))], [Z((nw, n)), Z((nw, nu))], [Z((nz, n)), D12]]
+        )
+        Q = np.block([[np.eye(n), Z((n, n)), Z((n, nw)), Z((n, nz))], [Z((ny, n)), C2, D21, Z((ny, nz))]])
+        Ea = np.zeros((mk, n))
+        Ea[n:2 * n] = np.eye(n)  # A~_i sits in block (2, 1)
+        Eq = np.zeros((n, mk))
+        Eq[:, :n] = np.eye(n)
+        Phi_theta = _vec_sym_map(Pt, Q, mk)
+        Phi_a = _vec_sym_map(Ea, Eq, mk)
+        self.Theta = cp.Variable((n + nu, n + ny))
+        self.Ai = [cp.Variable((n, n)) for _ in range(self.nrate)]
+        theta = cp.hstack([cp.vec(self.Theta, order="F")] + [cp.vec(a, order="F") for a in self.Ai])
+        self.constraints = []
+        for nu_v in verts_used if self.nrate else [np.zeros(0)]:
+            Psi = Psi0.copy()
+            for i in range(self.nrate):
+                Psi[:n, :n] -= nu_v[i] * Xds[i]
+                Psi[n:2 * n, n:2 * n] += nu_v[i] * Yds[i]
+            Psi = 0.5 * (Psi + Psi.T)
+            Phi = np.hstack([Phi_theta] + [nu_v[i] * Phi_a for i in range(self.nrate)])
+            self.constraints.append(_sym(_unvec(Phi @ theta + Psi.ravel(order="F"), mk)) << -eps * np.eye(mk))
+        self.size = cp.norm(theta, 2)
+
+    def controller(self, Nc: np.ndarray) -> tuple[Any, ...] | None:
+        """``AK0, [AK_i], BK, CK, DK`` from the solved variables.
+
+        ``Nc`` is the constant ``N``; ``M' = N^-1 (I - Y X)``.
+        """
+        if self.Theta.value is None:
+            return None
+        A, B2, C2, X, Y, Yds = self.data
+        n = self.n
+        Th = self.Theta.value
+        At0, Bh, Ch, Dh = Th[:n, :n], Th[:n, n:], Th[n:, :n], Th[n:, n:]
+        Mt = la.solve(Nc, np.eye(n) - Y @ X)  # M'
+        DK = Dh
+        BK = la.solve(Nc, Bh - Y @ B2 @ DK)
+        CK = la.solve(Mt.T, (Ch - DK @ C2 @ X).T).T
+        inner0 = At0 - Y @ A @ X - Bh @ C2 @ X - Y @ B2 @ Ch + Y @ B2 @ DK @ C2 @ X
+
+        def sandwich(Z: np.ndarray) -> np.ndarray:  # N^-1 Z M'^-1
+            return la.solve(Mt.T, la.solve(Nc, Z).T).T
+
+        AK0 = sandwich(inner0)
+        # A^ = A~ - (dY/dt) X:  the rate part of A_K is N^-1 (A~_i - dY/d rho_i X) M'^-1.
+        AKi = [sandwich(self.Ai[i].value - Yds[i] @ X) for i in range(self.nrate)]
+        return AK0, AKi, BK, CK, DK
+
+
+def _constant_N(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """The constant factor ``N`` of ``M N' = I - X Y``: the balanced SVD split at one grid point."""
+    _, sv, Vt = la.svd(np.eye(X.shape[0]) - X @ Y)  # I - X Y = U S V' = (U S^1/2)(V S^1/2)'
+    return Vt.T * np.sqrt(sv)[None, :]
+
+
+def _reconstruct(S, Xg, Yg, dXg, dYg, verts_used, level, eps, solver, options, points, Nc):
+    """Solve the reconstruction LMIs of several grid points in one SDP (they are independent)."""
+    recs = []
+    cons = []
+    for j in points:
+        Sj = {k: S[k][j] for k in S}
+        r = _PointReconstruction(
+            Sj, Xg[j], Yg[j], [d[j] for d in dXg], [d[j] for d in dYg], verts_used, level, eps
+        )
+        recs.append(r)
+        cons += r.constraints
+    prob = cp.Problem(cp.Minimize(sum(r.size for r in recs)), cons)
     try:
-        dt = _solve(rec.problem, solver, options)
+        dt = _solve(prob, solver, options)
     except SolverError:
         return None, 0.0
-    if not _ok(rec.problem) or rec.Theta.value is None:
+    if not _ok(prob):
         return None, dt
-    Th = rec.Theta.value
-    At0, Bh, Ch, Dh = Th[:n, :n], Th[:n, n:], Th[n:, :n], Th[n:, n:]
-    Ati = [a.value for a in rec.Ai]
-    # Recovery with N = I, M = I - X Y (so M' = I - Y X).
-    Mt = np.eye(n) - Y @ X  # M'
-    DK = Dh
-    BK = Bh - Y @ B2 @ DK
-    CK = la.solve(Mt.T, (Ch - DK @ C2 @ X).T).T
-    inner0 = At0 - Y @ A @ X - Bh @ C2 @ X - Y @ B2 @ Ch + Y @ B2 @ DK @ C2 @ X
-    AK0 = la.solve(Mt.T, inner0.T).T
-    # A^ = A~ - (dY/dt) X:  the rate part of A_K is (A~_i - dY/d rho_i X) M'^-1.
-    AKi = [la.solve(Mt.T, (Ati[i] - Yds[i] @ X).T).T for i in range(rec.nrate)]
-    return (AK0, AKi, BK, CK, DK), dt
+    out = [r.controller(Nc) for r in recs]
+    if any(o is None for o in out):
+        return None, dt
+    return out, dt
 
 
 def _closed_loop(A, B1, B2, C1, C2, D11, D12, D21, D22, AK, BK, CK, DK):
@@ -1243,51 +1403,57 @@ def _closed_loop(A, B1, B2, C1, C2, D11, D12, D21, D22, AK, BK, CK, DK):
     return Acl, Bcl, Ccl, Dcl
 
 
-def _lpv_certificate(S, Fx, Fy, Xv, Yv, dXv, dYv, ctrl, verts_used, level) -> float:
+def _lpv_certificate(S, Fx, Fy, Xv, Yv, dXv, dYv, ctrl, verts_used, level, Nc) -> float:
     """Closed-loop rate-bounded bounded-real check of the rate-dependent controller (scaled data).
 
-    ``P_cl = Pi2 Pi1^-1`` with ``Pi1 = [X I; M' 0]``, ``Pi2 = [I Y; 0 I]``.
+    The closed-loop Lyapunov matrix is ``P_cl = Pi2 Pi1^-1`` with
+    ``Pi1 = [X I; M' 0]``, ``Pi2 = [I Y; 0 N']``, ``M' = N^-1 (I - Y X)``
+    (``N`` constant).  ``P_cl`` itself is badly conditioned near the optimum,
+    so the lemma is checked after the (exact, invertible) congruence with
+    ``diag(Pi1, I, I)``, which needs no inverse:
+
+        Pi1' (dP_cl/dt + A_cl' P_cl + P_cl A_cl) Pi1
+            = d/dt [X I; I Y] - dPi1' Pi2 - Pi2' dPi1 + Pi2' A_cl Pi1 + Pi1' A_cl' Pi2,
+        Pi1' P_cl B_cl = Pi2' B_cl,   C_cl Pi1,
+
+    with ``A_cl, B_cl, C_cl, D_cl`` formed from the recovered controller
+    matrices (so the recovery algebra and its rate-dependent part are checked),
+    and ``P_cl > 0`` iff ``[X I; I Y] > 0``.
     """
     n = S["A"].shape[1]
     nw, nz = S["B1"].shape[2], S["C1"].shape[1]
+    Z = np.zeros((n, n))
+    In = np.eye(n)
     blocks = []
     for j, (AK0, AKi, BK, CK, DK) in enumerate(ctrl):
         X = np.einsum("k,kab->ab", Fx[:, j], Xv)
         Y = np.einsum("k,kab->ab", Fy[:, j], Yv)
-        Mt = np.eye(n) - Y @ X
-        Pi1 = np.block([[X, np.eye(n)], [Mt, np.zeros((n, n))]])
-        Pi2 = np.block([[np.eye(n), Y], [np.zeros((n, n)), np.eye(n)]])
-        Pi1inv = la.inv(Pi1)
-        P = Pi2 @ Pi1inv
-        P = 0.5 * (P + P.T)
-        if np.linalg.eigvalsh(P)[0] <= 0:
+        if np.linalg.eigvalsh(np.block([[X, In], [In, Y]]))[0] <= 0:
             return math.inf
+        Mt = la.solve(Nc, In - Y @ X)
+        Pi1 = np.block([[X, In], [Mt, Z]])
+        Pi2 = np.block([[In, Y], [Z, Nc.T]])
         for v in verts_used if len(verts_used) else [np.zeros(0)]:
-            Xd = sum((v[i] * dXv[i][j] for i in range(len(v))), np.zeros((n, n)))
-            Yd = sum((v[i] * dYv[i][j] for i in range(len(v))), np.zeros((n, n)))
+            Xd = sum((v[i] * dXv[i][j] for i in range(len(v))), Z.copy())
+            Yd = sum((v[i] * dYv[i][j] for i in range(len(v))), Z.copy())
             AK = AK0 + sum((v[i] * AKi[i] for i in range(len(v))), np.zeros_like(AK0))
-            Md = -Yd @ X - Y @ Xd  # d/dt (M') with N = I
-            Pi1d = np.block([[Xd, np.zeros((n, n))], [Md, np.zeros((n, n))]])
-            Pi2d = np.block([[np.zeros((n, n)), Yd], [np.zeros((n, n)), np.zeros((n, n))]])
-            Pd = Pi2d @ Pi1inv - P @ Pi1d @ Pi1inv
-            Pd = 0.5 * (Pd + Pd.T)
+            Mtd = la.solve(Nc, -Yd @ X - Y @ Xd)  # d/dt M'
+            Pi1d = np.block([[Xd, Z], [Mtd, Z]])
             Acl, Bcl, Ccl, Dcl = _closed_loop(
                 S["A"][j], S["B1"][j], S["B2"][j], S["C1"][j], S["C2"][j], S["D11"][j], S["D12"][j],
                 S["D21"][j], np.zeros((S["C2"].shape[1], S["B2"].shape[2])), AK, BK, CK, DK,
             )
-            m0 = 2 * n
+            dV = la.block_diag(Xd, Yd) - Pi1d.T @ Pi2 - Pi2.T @ Pi1d
+            L11 = dV + Pi2.T @ Acl @ Pi1 + Pi1.T @ Acl.T @ Pi2
             M0 = np.block(
                 [
-                    [Pd + Acl.T @ P + P @ Acl, P @ Bcl, Ccl.T],
-                    [Bcl.T @ P, np.zeros((nw, nw)), Dcl.T],
-                    [Ccl, Dcl, np.zeros((nz, nz))],
+                    [L11, Pi2.T @ Bcl, Pi1.T @ Ccl.T],
+                    [Bcl.T @ Pi2, np.zeros((nw, nw)), Dcl.T],
+                    [Ccl @ Pi1, Dcl, np.zeros((nz, nz))],
                 ]
             )
-            G = la.block_diag(np.zeros((m0, m0)), np.eye(nw), np.eye(nz))
-            # Normalise the Lyapunov block (congruence) for a meaningful eigenvalue test.
-            sc = 1.0 / np.sqrt(np.maximum(np.abs(np.diag(P)), 1e-300))
-            T = np.diag(np.concatenate([sc, np.ones(nw + nz)]))
-            blocks.append((T @ M0 @ T, G))
+            G = la.block_diag(np.zeros((2 * n, 2 * n)), np.eye(nw), np.eye(nz))
+            blocks.append((M0, G))
     return _min_level(blocks, level)
 
 
@@ -1392,83 +1558,90 @@ def lpv_synthesis(
     t0 = time.perf_counter()
     S, sc = _scale_synthesis(Mfull, scale)
     N, n = S["A"].shape[0], S["A"].shape[1]
-    nw, nz = S["B1"].shape[2], S["C1"].shape[1]
     nu, ny = S["B2"].shape[2], S["C2"].shape[1]
-    info["state_scaling"] = sc["d"]
-    stage1 = _Projected(S, Fx, dFx, Fy, dFy, verts, fixed_level=False, bound=bound)
-    stage1.eps.value = eps
+    info["scaling"] = sc
+    w0 = sc["w0"]
+    verts_s = verts / w0  # rates in the frequency-scaled time
+    lmis = _Projected(S, Fx, dFx, Fy, dFy, verts_s, fixed_level=False, bound=bound)
+    lmis.eps.value = eps
     timings["build"] += time.perf_counter() - t0
-    timings["solve"] += _solve(stage1.problem, solver, options)
-    status = str(stage1.problem.status)
-    if stage1.problem.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+    timings["solve"] += _solve(lmis.problem, solver, options)
+    status = str(lmis.problem.status)
+    if lmis.problem.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
         raise InfeasibleError(
             f"LPV synthesis LMIs are infeasible ({solver}: {status}); check stabilizability of "
             "(A, B2) and detectability of (C2, A) at every grid point, the rate bounds and the basis"
         )
-    if not _ok(stage1.problem) or stage1.level.value is None:
-        raise SolverError(f"{solver} returned no usable solution for the LPV synthesis LMIs (status {status})")
-    gamma_opt = float(stage1.level.value)
-    Xv = np.array([0.5 * (x.value + x.value.T) for x in stage1.Xk])
-    Yv = np.array([0.5 * (y.value + y.value.T) for y in stage1.Yk])
+    if not _ok(lmis.problem) or lmis.g.value is None:
+        raise SolverError(
+            f"{solver} returned no usable solution for the LPV synthesis LMIs (status {status})"
+        )
+    gamma_opt = float(lmis.g.value)
+    Xv = np.array([0.5 * (x.value + x.value.T) for x in lmis.Xk])
+    Yv = np.array([0.5 * (y.value + y.value.T) for y in lmis.Yk])
     info["stage1_status"] = status
-    info["gamma_opt_certified"] = _projected_certificate(
-        S, Fx, dFx, Fy, dFy, Xv, Yv, stage1.x_lmis, stage1.y_lmis, stage1.NX, stage1.NY, gamma_opt
-    )
+    info["gamma_opt_certified"] = lmis.certificate(Xv, Yv, gamma_opt)
 
+    # Back-off stage (also at backoff = 0: the most central solution at the optimum).
     level = gamma_opt * (1.0 + backoff)
-    if backoff > 0:
-        t0 = time.perf_counter()
-        stage2 = _Projected(S, Fx, dFx, Fy, dFy, verts, fixed_level=True, bound=bound)
-        stage2.level.value = level
-        timings["build"] += time.perf_counter() - t0
-        try:
-            timings["solve"] += _solve(stage2.problem, solver, options)
-            ok2 = _ok(stage2.problem) and stage2.t.value is not None and stage2.t.value > 0
-        except SolverError:
-            ok2 = False
-        info["stage2_status"] = str(stage2.problem.status)
-        if ok2:
-            Xv = np.array([0.5 * (x.value + x.value.T) for x in stage2.Xk])
-            Yv = np.array([0.5 * (y.value + y.value.T) for y in stage2.Yk])
-            info["margin"] = float(stage2.t.value)
-            status = str(stage2.problem.status)
+    t0 = time.perf_counter()
+    lmis2 = _Projected(S, Fx, dFx, Fy, dFy, verts_s, fixed_level=True, bound=bound)
+    lmis2.g.value = level
+    timings["build"] += time.perf_counter() - t0
+    try:
+        timings["solve"] += _solve(lmis2.problem, solver, options)
+        ok2 = _ok(lmis2.problem) and lmis2.t.value is not None and lmis2.t.value > 0
+    except SolverError:
+        ok2 = False
+    info["stage2_status"] = str(lmis2.problem.status)
+    if ok2:
+        Xv = np.array([0.5 * (x.value + x.value.T) for x in lmis2.Xk])
+        Yv = np.array([0.5 * (y.value + y.value.T) for y in lmis2.Yk])
+        info["margin"] = float(lmis2.t.value)
+        status = str(lmis2.problem.status)
     # Lyapunov matrices and their partial derivatives on the grid (scaled coordinates).
     Xg = np.einsum("kj,kab->jab", Fx, Xv)
     Yg = np.einsum("kj,kab->jab", Fy, Yv)
     dXg = [np.einsum("kj,kab->jab", dFx[:, i, :], Xv) for i in used]
     dYg = [np.einsum("kj,kab->jab", dFy[:, i, :], Yv) for i in used]
-    verts_used = verts[:, used] if used else np.zeros((1, 0))
-    nv = verts_used.shape[0]
+    verts_used = verts_s[:, used] if used else np.zeros((1, 0))
 
-    # -- reconstruction, point by point ------------------------------------
+    # -- reconstruction: one SDP for all grid points (they are independent) -----
     t0 = time.perf_counter()
-    rec = _Reconstruction(n, nw, nz, nu, ny, len(used), nv)
     margin = info.get("margin", 0.0)
     eps_rec = max(min(1e-3 * margin, 1e-6), 1e-10) if margin > 0 else 1e-9
-    ctrl = []
-    for j in range(N):
-        Sj = {k: S[k][j] for k in S}
-        lev = level
-        out = None
-        for attempt in range(6):
-            out, dt = _reconstruct_point(
-                rec, Sj, Xg[j], Yg[j], [d[j] for d in dXg], [d[j] for d in dYg], verts_used, lev, eps_rec,
-                solver, options,
-            )
-            timings["solve"] += dt
-            if out is not None:
-                break
-            lev *= 1.0 + 10.0 ** (attempt - 6)
-        if out is None:
-            raise SynthesisError(
-                f"controller reconstruction failed at grid point {np.unravel_index(j, sys.grid_shape)} "
-                f"({solver}: {rec.problem.status}); try a larger backoff"
-            )
-        if lev > level:
-            info.setdefault("reconstruction_level_raised", {})[j] = lev
-            level = max(level, lev)
-        ctrl.append(out)
-    timings["reconstruct"] = time.perf_counter() - t0 - 0.0
+    # A constant N keeps the controller's state coordinates fixed over the grid; the
+    # balanced split at the central grid point keeps them well scaled.
+    j0 = int(np.ravel_multi_index(tuple(s // 2 for s in sys.grid_shape), sys.grid_shape))
+    Nc = _constant_N(Xg[j0], Yg[j0])
+    info["central_point"] = j0
+    info["N"] = Nc / sc["d"][:, None]  # in the original state coordinates (x = diag(d) x~)
+    ctrl, dt = _reconstruct(S, Xg, Yg, dXg, dYg, verts_used, level, eps_rec, solver, options, range(N), Nc)
+    timings["solve"] += dt
+    if ctrl is None:
+        # Point by point, raising the level a little where needed.
+        ctrl = []
+        for j in range(N):
+            lev = level
+            out = None
+            for attempt in range(6):
+                out, dt = _reconstruct(
+                    S, Xg, Yg, dXg, dYg, verts_used, lev, eps_rec, solver, options, [j], Nc
+                )
+                timings["solve"] += dt
+                if out is not None:
+                    break
+                lev *= 1.0 + 10.0 ** (attempt - 5)
+            if out is None:
+                where = tuple(int(i) for i in np.unravel_index(j, sys.grid_shape))
+                raise SynthesisError(
+                    f"controller reconstruction failed at grid point {where} ({solver}); try a larger backoff"
+                )
+            if lev > level:
+                info.setdefault("reconstruction_level_raised", {})[j] = lev
+            ctrl.append(out[0])
+        level = max([level] + list(info.get("reconstruction_level_raised", {}).values()))
+    timings["reconstruct"] = time.perf_counter() - t0
 
     # -- undo the u / y scaling, loop-shift D22 --------------------------------
     du, dy = sc["du"], sc["dy"]
@@ -1482,8 +1655,11 @@ def lpv_synthesis(
     Ck = np.zeros((N, nu, nk))
     Dk = np.zeros((N, nu, ny))
     for j, (AK0, AKi, BK, CK, DK) in enumerate(ctrl):
-        BKo = BK * dy[None, :]
-        CKo = du[:, None] * CK
+        # s = w0 s~:  A_K = w0 A~_K, B_K = sqrt(w0) B~_K, C_K = sqrt(w0) C~_K; with
+        # nu~ = nu / w0 the rate coefficients of A_K are those of A~_K.
+        AK0 = w0 * AK0
+        BKo = math.sqrt(w0) * BK * dy[None, :]
+        CKo = math.sqrt(w0) * du[:, None] * CK
         DKo = du[:, None] * DK * dy[None, :]
         if np.any(D22[j] != 0):
             # K0 designed for y0 = y - D22 u:  u = (I + DK0 D22)^-1 (CK0 xk + DK0 y).
@@ -1513,14 +1689,17 @@ def lpv_synthesis(
             if not math.isfinite(frozen[j]):
                 raise SynthesisError(
                     f"the reconstructed controller does not stabilise the frozen plant at grid point "
-                    f"{np.unravel_index(j, gshape)}"
+                    f"{tuple(int(i) for i in np.unravel_index(j, gshape))}; try a larger backoff"
                 )
         if float(np.max(frozen)) > level * (1.0 + 1e-6):
             raise SynthesisError(
-                f"frozen-point closed-loop norm {np.max(frozen):.6g} exceeds the LPV level {level:.6g}"
+                f"frozen-point closed-loop norm {np.max(frozen):.6g} exceeds the LPV level {level:.6g}; "
+                "try a larger backoff"
             )
         try:
-            info["lpv_gamma_certified"] = _lpv_certificate(S, Fx, Fy, Xv, Yv, dXg, dYg, ctrl, verts_used, level)
+            info["lpv_gamma_certified"] = _lpv_certificate(
+                S, Fx, Fy, Xv, Yv, dXg, dYg, ctrl, verts_used, level, Nc
+            )
         except (la.LinAlgError, ValueError):
             info["lpv_gamma_certified"] = math.inf
     timings["verify"] = time.perf_counter() - t0
@@ -1532,6 +1711,7 @@ def lpv_synthesis(
     return LpvSynResult(
         gamma=float(level),
         gamma_opt=gamma_opt,
+        gamma_certified=float(info.get("lpv_gamma_certified", math.nan)),
         Ak=Ak.reshape(gshape + (nk, nk)),
         Bk=Bk.reshape(gshape + (nk, ny)),
         Ck=Ck.reshape(gshape + (nu, nk)),

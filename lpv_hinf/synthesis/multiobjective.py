@@ -28,7 +28,6 @@ M. Chilali, P. Gahinet, IEEE TAC 41(3) (1996) 358-367.
 from __future__ import annotations
 
 import math
-import time
 from typing import Any
 
 import cvxpy as cp
@@ -41,7 +40,9 @@ __all__ = ["solve_multiobjective"]
 
 
 class _CovProblem:
-    def __init__(self, n: int, nw: int, nz: int, nu: int, ny: int, region: PoleRegion, fixed_gamma: bool) -> None:
+    def __init__(
+        self, n: int, nw: int, nz: int, nu: int, ny: int, region: PoleRegion, fixed_gamma: bool
+    ) -> None:
         self.dims = (n, nw, nz, nu, ny)
         P = cp.Parameter
         self.A = P((n, n))
@@ -173,9 +174,7 @@ def solve_multiobjective(
         p.gamma.value = gamma_level
     t = solve_fn(p.problem, solver, options)
     if p.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or p.X.value is None:
-        raise InfeasibleError(
-            f"region-constrained H-infinity LMIs infeasible ({solver}: {p.problem.status})"
-        )
+        raise InfeasibleError(f"region-constrained H-infinity LMIs infeasible ({solver}: {p.problem.status})")
     Th = np.block([[p.Ah.value, p.Bh.value], [p.Ch.value, p.Dh.value]])
     g = float(gamma_level if fixed else p.gamma.value)
     return g, p.Y.value, p.X.value, Th, t

@@ -157,6 +157,7 @@ def simplify_controller(
 
     zg, k = drop(_pairs(z), "zero", k)
     pg, k = drop(_pairs(p), "pole", k)
+
     # cancel near-coincident pole and zero groups of the same kind (real/real,
     # pair/pair), nearest first, so that conjugate symmetry is kept
     def near_real(g: np.ndarray) -> list[np.ndarray]:

@@ -120,7 +120,7 @@ def hinfsyn_riccati(
             break
         hi *= 2.0
     if best is None:
-        raise InfeasibleError("SB10FD found no stabilising controller up to gamma = %.3g" % hi)
+        raise InfeasibleError(f"SB10FD found no stabilising controller up to gamma = {hi:.3g}")
     lo = 0.0
     it = 0
     while hi - lo > rtol * hi and it < max_iter:

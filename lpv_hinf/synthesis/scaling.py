@@ -86,7 +86,9 @@ def scale_plant(
         if balance and n > 0:
             Bf = np.hstack([B1, B2])
             Cf = np.vstack([C1, C2])
-            _, _, _, _, d = slycot.tb01id(n, Bf.shape[1], Cf.shape[0], 10.0, A1.copy(), Bf.copy(), Cf.copy(), job="A")
+            _, _, _, _, d = slycot.tb01id(
+                n, Bf.shape[1], Cf.shape[0], 10.0, A1.copy(), Bf.copy(), Cf.copy(), job="A"
+            )
             T = np.diag(d)
             Tinv = np.diag(1.0 / d)
         else:
@@ -121,7 +123,7 @@ def balancing_transform(R: np.ndarray, S: np.ndarray) -> np.ndarray:
     W = Lr.T @ S @ Lr
     sig2, U = la.eigh(0.5 * (W + W.T))
     sig = np.sqrt(np.maximum(sig2, 1e-300))
-    return Lr @ U @ np.diag(sig ** -0.5)
+    return Lr @ U @ np.diag(sig**-0.5)
 
 
 def unscale_controller(

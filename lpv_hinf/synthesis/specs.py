@@ -26,7 +26,13 @@ import numpy as np
 from ..errors import SpecError
 from ..model.axis import AxisParameters, anti_resonance
 
-__all__ = ["TimeSpecs", "specs_from_axis", "damping_from_overshoot", "second_order_target", "second_order_step_times"]
+__all__ = [
+    "TimeSpecs",
+    "specs_from_axis",
+    "damping_from_overshoot",
+    "second_order_target",
+    "second_order_step_times",
+]
 
 RISE_PER_PERIOD = 0.70
 SETTLING_PER_PERIOD = 0.85
@@ -54,7 +60,11 @@ class TimeSpecs:
     def __post_init__(self) -> None:
         for name in ("rise_time", "settling_time", "overshoot"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not math.isfinite(float(v)):
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float, np.floating))
+                or not math.isfinite(float(v))
+            ):
                 raise SpecError(f"{name} must be a finite number, got {v!r}")
             object.__setattr__(self, name, float(v))
         if self.rise_time <= 0:

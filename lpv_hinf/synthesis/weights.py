@@ -78,7 +78,9 @@ def minimum_phase(poly: np.ndarray) -> tuple[np.ndarray, int]:
     return p[0] * np.real(np.poly(r)), int(np.sum(bad))
 
 
-def check_weight(W: control.TransferFunction | float | None, name: str, *, allow_improper: bool = False) -> None:
+def check_weight(
+    W: control.TransferFunction | float | None, name: str, *, allow_improper: bool = False
+) -> None:
     """Raise :class:`WeightError` unless ``W`` is stable, proper and minimum phase.
 
     A pole or zero is accepted on the stable side only (``Re < 0``); the
@@ -94,7 +96,9 @@ def check_weight(W: control.TransferFunction | float | None, name: str, *, allow
     if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
         raise WeightError(f"{name} has non-finite coefficients")
     if len(num) > len(den) and not allow_improper:
-        raise WeightError(f"{name} is improper (numerator degree {len(num) - 1} > denominator degree {len(den) - 1})")
+        raise WeightError(
+            f"{name} is improper (numerator degree {len(num) - 1} > denominator degree {len(den) - 1})"
+        )
     p = np.roots(den)
     z = np.roots(num)
     if np.any(p.real >= 0):
@@ -156,9 +160,7 @@ class StandardChoices:
     order: int = 1
 
 
-def standard_weights(
-    specs: TimeSpecs, *, choices: StandardChoices = StandardChoices()
-) -> WeightSet:
+def standard_weights(specs: TimeSpecs, *, choices: StandardChoices = StandardChoices()) -> WeightSet:
     """Standard mixed-sensitivity weights, eq. (4)-(11), from time specs.
 
     The second-order target of eq. (16)-(17) (``omega_n``, ``zeta`` from the
@@ -264,14 +266,14 @@ class ZeroPreservingChoices:
     """
 
     dominant_damping: float = 0.99
-    extra_pole_ratio: float = 8.76
+    extra_pole_ratio: float = 8.13
     proper_ratio: float = 3.0
     proper_damping: float = 0.99
     lambda_ratio: float = 7e-4
-    dipole_zero_ratio: float | None = 0.185
-    dipole_spread: float = 0.159
-    disturbance_gain: float | None = 0.415
-    disturbance_corner_ratio: float = 0.69
+    dipole_zero_ratio: float | None = 0.169
+    dipole_spread: float = 0.151
+    disturbance_gain: float | None = 0.44
+    disturbance_corner_ratio: float = 0.678
     control_weight: float | None = 1e-3
     dominant_frequency_ratio: float | None = None
     preserve_damping: float = 0.3
@@ -480,7 +482,9 @@ def zero_preserving_weights(
     fast = sorted(np.abs(zp), reverse=True)
     extra_poles = [beta] * min(2, n_extra)
     for k in range(n_extra - 2):
-        extra_poles.append(max(beta * 1.5 ** (k + 1), 2.0 * float(fast[k])) if k < len(fast) else beta * 1.5 ** (k + 1))
+        extra_poles.append(
+            max(beta * 1.5 ** (k + 1), 2.0 * float(fast[k])) if k < len(fast) else beta * 1.5 ** (k + 1)
+        )
     pT = np.concatenate([pT, -np.asarray(extra_poles, float)])
     KT = _log_gain(zT, pT)
     Tss = zpk_ss(zT, pT, KT)
@@ -516,7 +520,9 @@ def zero_preserving_weights(
         "K_T": float(KT),
         "lambda": lam,
         "mirrored_S_zeros": mirrored,
-        "disturbance_weight": None if Wd is None else {"gain": c.disturbance_gain, "corner": c.disturbance_corner_ratio * wd},
+        "disturbance_weight": None
+        if Wd is None
+        else {"gain": c.disturbance_gain, "corner": c.disturbance_corner_ratio * wd},
         "control_weight": WU,
         **dip,
         "choices": c.as_dict(),

@@ -73,13 +73,20 @@ class DesignOptions:
     )
     standard: StandardChoices = StandardChoices()
     far_factor: float = 20.0
+    position_far_factor: float = 20.0
+    cancel_tol: float = 0.02
     evaluate_robustness: bool = True
     baseline: bool = True
+    cross_check: bool = True
 
     def __post_init__(self) -> None:
         if self.weights not in WEIGHT_FAMILIES:
             raise SpecError(f"weights must be one of {', '.join(WEIGHT_FAMILIES)}, got {self.weights!r}")
-        if not (isinstance(self.sample_time, (int, float)) and math.isfinite(self.sample_time) and self.sample_time > 0):
+        if not (
+            isinstance(self.sample_time, (int, float))
+            and math.isfinite(self.sample_time)
+            and self.sample_time > 0
+        ):
             raise SpecError(f"sample_time must be a positive number of seconds, got {self.sample_time!r}")
 
 
@@ -185,7 +192,9 @@ def velocity_metrics(axis: AxisParameters, Cv: control.LTI, *, Ts: float | None 
     )
 
 
-def position_metrics(axis: AxisParameters, Cv: control.LTI, Cp: control.LTI, *, Ts: float | None = None) -> LoopMetrics:
+def position_metrics(
+    axis: AxisParameters, Cv: control.LTI, Cp: control.LTI, *, Ts: float | None = None
+) -> LoopMetrics:
     """DESIGN.md metrics of the position loop around the velocity loop."""
     return loop_metrics(
         position_loop(axis, Cv, Cp, Ts=Ts),
@@ -217,12 +226,18 @@ def _finish(
     L_of: Any,
     options: DesignOptions,
     integrator: bool,
+    far_factor: float,
 ) -> tuple[Simplification, control.TransferFunction, control.StateSpace, np.ndarray, float]:
     K = syn.controller
     wc = crossover_frequency(L_of(K))
     nyq = math.pi / options.sample_time
     simp = simplify_controller(
-        K, crossover=wc, far_factor=options.far_factor, integrator=integrator, max_frequency=0.5 * nyq
+        K,
+        crossover=wc,
+        far_factor=far_factor,
+        cancel_tol=options.cancel_tol,
+        integrator=integrator,
+        max_frequency=0.5 * nyq,
     )
     Kc = simp.controller
     wc2 = crossover_frequency(L_of(Kc))
@@ -238,25 +253,31 @@ def design_velocity(
     G = control.tf(axis_ss(axis)[0, 0])
     W = _weights(options.weights, G, specs, options.zero_preserving, options.standard)
     syn = synthesize(
-        W.generalized_plant(G), solver=options.solver, backoff=options.backoff, controller=options.controller
+        W.generalized_plant(G),
+        solver=options.solver,
+        backoff=options.backoff,
+        controller=options.controller,
+        cross_check=options.cross_check,
     )
 
     def L_of(K: control.LTI) -> control.LTI:
         return control.series(control.ss(K), control.ss(G))
 
-    simp, Kc, Kd, sos, wc = _finish("velocity", W, syn, L_of, options, integrator=True)
+    simp, Kc, Kd, sos, wc = _finish("velocity", W, syn, L_of, options, True, options.far_factor)
     d = LoopDesign("velocity", W, syn, simp, Kc, Kd, sos, wc)
     d.metrics["continuous"] = velocity_metrics(axis, Kc)
     d.metrics["discrete"] = velocity_metrics(axis, Kd, Ts=options.sample_time)
-    d.metrics["full_order"] = velocity_metrics(axis, syn.controller)
     if options.evaluate_robustness:
+        d.metrics["full_order"] = velocity_metrics(axis, syn.controller)
         ax30 = axis.with_(link_inertia=axis.link_inertia * ROBUSTNESS_INERTIA_FACTOR)
         d.metrics["continuous_plus30"] = velocity_metrics(ax30, Kc)
         d.metrics["discrete_plus30"] = velocity_metrics(ax30, Kd, Ts=options.sample_time)
     return d
 
 
-def position_plant_tf(axis: AxisParameters, Cv: control.LTI, *, integrator_shift: float = 0.0) -> control.TransferFunction:
+def position_plant_tf(
+    axis: AxisParameters, Cv: control.LTI, *, integrator_shift: float = 0.0
+) -> control.TransferFunction:
     """``theta_m / omega_ref = T_v(s) / s`` as a transfer function, by polynomial algebra.
 
     ``T_v = N_C N_G / (D_C D_G + N_C N_G)``: building it from the factors keeps
@@ -288,13 +309,17 @@ def design_position(
     zeros = np.concatenate([zpk(velocity.continuous)[0], control.ss(axis_ss(axis)[0, 0]).zeros()])
     W = _weights(options.weights, Gp, specs, options.position_zero_preserving, options.standard, zeros)
     syn = synthesize(
-        W.generalized_plant(Gp), solver=options.solver, backoff=options.backoff, controller=options.controller
+        W.generalized_plant(Gp),
+        solver=options.solver,
+        backoff=options.backoff,
+        controller=options.controller,
+        cross_check=options.cross_check,
     )
 
     def L_of(K: control.LTI) -> control.LTI:
         return control.series(control.ss(K), control.ss(Gp))
 
-    simp, Kc, Kd, sos, wc = _finish("position", W, syn, L_of, options, integrator=False)
+    simp, Kc, Kd, sos, wc = _finish("position", W, syn, L_of, options, False, options.position_far_factor)
     d = LoopDesign("position", W, syn, simp, Kc, Kd, sos, wc)
     Ts = options.sample_time
     d.metrics["continuous"] = position_metrics(axis, velocity.continuous, Kc)

@@ -1,0 +1,130 @@
+"""Command line: ``lpv-hinf design | schedule | verify`` (a thin shell over the library).
+
+Exit codes: 0 success; 1 a verification check failed (verify) or some grid
+points failed (schedule, without --allow-failures); 2 bad input (one-line
+message naming the problem); 3 an unexpected internal error (re-run with
+--debug for the traceback); 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from . import __version__
+from .errors import LpvHinfError
+
+__all__ = ["main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # argparse exits 2 with usage; keep it one line
+        self.exit(2, f"lpv-hinf: error: {message}\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="lpv-hinf", description="Gain-scheduled / LPV H-infinity control of flexible robot axes")
+    p.add_argument("--version", action="version", version=f"lpv_hinf {__version__}")
+    p.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    d = sub.add_parser("design", help="design the velocity and position loops of one axis")
+    src = d.add_mutually_exclusive_group(required=True)
+    src.add_argument("--example", choices=["paper", "stiff"], help="a shipped example axis")
+    src.add_argument("--axis", type=Path, help="an axis file (TOML, docs/grid_files.md)")
+    d.add_argument("--weights", choices=["zero-preserving", "standard"], default=None)
+    d.add_argument("--out", type=Path, default=Path("out"), help="output directory (default: out)")
+    d.add_argument("--solver", choices=["CLARABEL", "SCS", "CVXOPT"], default=None)
+    d.add_argument("--sample-time", type=float, default=None, help="controller sample time [s]")
+    d.add_argument("--no-baseline", action="store_true", help="skip the PI baseline")
+
+    s = sub.add_parser("schedule", help="design a gain schedule over a grid and write the HDF5 table")
+    s.add_argument("grid", type=Path)
+    s.add_argument("-o", "--output", type=Path, required=True)
+    s.add_argument("--workers", type=int, default=2)
+    s.add_argument("--method", choices=["gridded", "polytopic"], default="gridded")
+    s.add_argument("--resume", action="store_true", help="reuse finished points from the checkpoint")
+    s.add_argument("--allow-failures", action="store_true", help="exit 0 even if some points failed")
+    s.add_argument("--solver", choices=["CLARABEL", "SCS", "CVXOPT"], default=None)
+
+    v = sub.add_parser("verify", help="verify a schedule table read back from disk")
+    v.add_argument("table", type=Path)
+    v.add_argument("--refine", type=int, default=4, help="mesh refinement between grid points (default 4)")
+    v.add_argument("--report", type=Path, default=None, help="write JSON, figures and HTML here")
+    v.add_argument("--config", type=Path, default=None, help="thresholds (TOML) overriding the defaults")
+    v.add_argument(
+        "--quick", action="store_true", help="skip the slow checks (uncertainty box, moving parameter)"
+    )
+    return p
+
+
+def _design(args: argparse.Namespace) -> int:
+    from .examples import load_example
+    from .workflow.design import DesignOptions, design_axis
+    from .workflow.design_output import summary_text, write_design
+    from .workflow.gridfile import load_axis_file
+
+    af = load_example(args.example) if args.example else load_axis_file(args.axis)
+    if args.sample_time is not None and not args.sample_time > 0:
+        raise LpvHinfError(f"--sample-time must be > 0 s, got {args.sample_time}")
+    opts = DesignOptions(
+        weights=args.weights or af.weights,
+        sample_time=args.sample_time or af.sample_time,
+        solver=args.solver or af.solver,
+        baseline=not args.no_baseline,
+    )
+    print(f"designing {af.name} ({opts.weights} weights, solver {opts.solver}) ...", flush=True)
+    d = design_axis(af.axis, af.specs, options=opts)
+    paths = write_design(d, args.out)
+    print(summary_text(d))
+    print(f"wrote {paths['json']} and {len(paths) - 2} figures in {args.out}")
+    return 0
+
+
+def _schedule(args: argparse.Namespace) -> int:
+    from .workflow.family import run_schedule
+
+    return run_schedule(
+        args.grid,
+        args.output,
+        workers=args.workers,
+        method=args.method,
+        resume=args.resume,
+        allow_failures=args.allow_failures,
+        solver=args.solver,
+    )
+
+
+def _verify(args: argparse.Namespace) -> int:
+    from .analysis.verify import run_verify
+
+    return run_verify(
+        args.table, refine=args.refine, report=args.report, config=args.config, quick=args.quick
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    t0 = time.perf_counter()
+    try:
+        code = {"design": _design, "schedule": _schedule, "verify": _verify}[args.command](args)
+    except LpvHinfError as exc:
+        print(f"lpv-hinf: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("lpv-hinf: interrupted (finished work is kept; use --resume where available)", file=sys.stderr)
+        return 130
+    except Exception as exc:  # noqa: BLE001 - the shell's last line of defence
+        if args.debug:
+            raise
+        print(f"lpv-hinf: internal error: {type(exc).__name__}: {exc} (re-run with --debug)", file=sys.stderr)
+        return 3
+    if args.command == "design":
+        print(f"done in {time.perf_counter() - t0:.1f} s")
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

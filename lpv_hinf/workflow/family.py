@@ -1,0 +1,544 @@
+"""A family of H-infinity designs over a grid: the gain schedule.
+
+For every grid point: plant -> plant-zero-preserving (or standard) weights ->
+LMI optimum -> central controller -> simplification -> cascade -> Tustin ->
+second-order sections, run in parallel over a
+:class:`concurrent.futures.Executor` (default a process pool, one BLAS thread
+per worker; a ``dask.distributed`` client's executor works the same way).
+Each finished point is checkpointed to ``<table>.ckpt/`` (one JSON file per
+point, written atomically) so an interrupted run resumes with ``--resume``
+and loses nothing; a failed point is recorded with its reason.
+
+At the end the sections of all points are brought to one count and one order
+(:func:`align_sections`) so that interpolating coefficients between
+neighbours is meaningful, and the table is written (HDF5, format version 1).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import sys
+import time
+import traceback
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import __version__
+from ..errors import GridFileError, LpvHinfError
+from ..model.axis import AxisParameters, anti_resonance
+from .gridfile import GridFile, grid_points, load_grid_file
+
+__all__ = [
+    "PointResult",
+    "design_point",
+    "run_family",
+    "align_sections",
+    "build_table",
+    "run_schedule",
+    "coefficient_jumps",
+]
+
+BLAS_ENV = (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+)
+
+
+@dataclass
+class PointResult:
+    """What one grid point produced (JSON-serializable through :meth:`to_json`)."""
+
+    index: tuple[int, ...]
+    ok: bool
+    reason: str = ""
+    velocity_sos: list[list[float]] | None = None
+    position_sos: list[list[float]] | None = None
+    scalars: dict[str, float] = field(default_factory=dict)
+    elapsed: float = 0.0
+
+    def to_json(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["index"] = list(self.index)
+        d["scalars"] = {k: (v if v is None or math.isfinite(v) else None) for k, v in self.scalars.items()}
+        return d
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> PointResult:
+        d = dict(d)
+        d["index"] = tuple(d["index"])
+        d["scalars"] = {k: (math.nan if v is None else float(v)) for k, v in d.get("scalars", {}).items()}
+        return cls(**d)
+
+
+def _limit_threads() -> None:
+    for k in BLAS_ENV:
+        os.environ[k] = "1"
+
+
+def design_point(
+    job: tuple[tuple[int, ...], dict[str, float], dict[str, float] | None, dict[str, Any]],
+) -> PointResult:
+    """Design both loops at one grid point (the unit of parallel work; never raises).
+
+    ``job`` = (index, physical parameters, specs or None, design options as dict).
+    """
+    index, params, specs_d, opts_d = job
+    t0 = time.perf_counter()
+    try:
+        from ..synthesis.specs import TimeSpecs, specs_from_axis
+        from ..synthesis.weights import StandardChoices, ZeroPreservingChoices
+        from .design import DesignOptions, design_position, design_velocity, position_specs
+
+        axis = AxisParameters(**params)
+        o = dict(opts_d)
+        o["zero_preserving"] = ZeroPreservingChoices(**o["zero_preserving"])
+        o["position_zero_preserving"] = ZeroPreservingChoices(**o["position_zero_preserving"])
+        o["standard"] = StandardChoices(**o["standard"])
+        options = DesignOptions(**o)
+        specs = TimeSpecs(**specs_d) if specs_d else specs_from_axis(axis)
+        vel = design_velocity(axis, specs, options=options)
+        pos = design_position(axis, vel, position_specs(specs), options=options)
+        sc: dict[str, float] = {"f_ar": anti_resonance(axis)[0] / (2 * math.pi)}
+        for L in (vel, pos):
+            p = L.loop
+            sc[f"{p}/gamma"] = L.synthesis.gamma
+            sc[f"{p}/gamma_opt"] = L.synthesis.gamma_opt
+            sc[f"{p}/closed_loop_norm"] = L.synthesis.closed_loop_norm
+            sc[f"{p}/crossover"] = L.crossover
+            for case in ("continuous", "discrete"):
+                m = L.metrics[case]
+                sc[f"{p}/{case}/stable"] = float(m.stable)
+                sc[f"{p}/{case}/zeta_min"] = m.zeta_min
+                sc[f"{p}/{case}/disk_margin"] = m.disk_margin
+                sc[f"{p}/{case}/load_iae"] = m.load_iae
+                sc[f"{p}/{case}/link_settling"] = m.link.settling_time if m.link else math.inf
+                sc[f"{p}/{case}/link_overshoot"] = m.link.overshoot if m.link else math.inf
+                sc[f"{p}/{case}/motor_overshoot"] = m.motor.overshoot if m.motor else math.inf
+        return PointResult(
+            index=tuple(index),
+            ok=True,
+            velocity_sos=vel.sos.tolist(),
+            position_sos=pos.sos.tolist(),
+            scalars=sc,
+            elapsed=time.perf_counter() - t0,
+        )
+    except LpvHinfError as exc:
+        return PointResult(index=tuple(index), ok=False, reason=str(exc), elapsed=time.perf_counter() - t0)
+    except Exception as exc:  # noqa: BLE001 - a point must fail with its reason, never kill the run
+        tb = traceback.format_exception_only(type(exc), exc)[-1].strip()
+        return PointResult(
+            index=tuple(index), ok=False, reason=f"internal error: {tb}", elapsed=time.perf_counter() - t0
+        )
+
+
+# ---------------------------------------------------------------------------
+# checkpoints
+# ---------------------------------------------------------------------------
+
+
+def _fingerprint(grid: GridFile, opts: dict[str, Any]) -> str:
+    h = hashlib.sha256()
+    h.update(grid.source_text.encode())
+    h.update(json.dumps(opts, sort_keys=True, default=str).encode())
+    h.update(__version__.encode())
+    return h.hexdigest()
+
+
+def _ckpt_name(index: tuple[int, ...]) -> str:
+    return "point_" + "_".join(str(i) for i in index) + ".json"
+
+
+def _write_atomic(path: Path, doc: Any) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "w", encoding="utf-8") as f:
+        json.dump(doc, f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _open_checkpoint(ckpt: Path, fingerprint: str, resume: bool) -> dict[tuple[int, ...], PointResult]:
+    manifest = ckpt / "manifest.json"
+    done: dict[tuple[int, ...], PointResult] = {}
+    if ckpt.exists() and resume:
+        try:
+            man = json.loads(manifest.read_text())
+        except (OSError, json.JSONDecodeError):
+            raise GridFileError(
+                f"{ckpt}: checkpoint has no readable manifest; delete it or run without --resume"
+            ) from None
+        if man.get("fingerprint") != fingerprint:
+            raise GridFileError(
+                f"{ckpt}: checkpoint was made for a different grid file, options or package version; "
+                "delete it or run without --resume"
+            )
+        for p in ckpt.glob("point_*.json"):
+            try:
+                r = PointResult.from_json(json.loads(p.read_text()))
+            except (OSError, json.JSONDecodeError, TypeError, KeyError):
+                continue  # a torn file from a kill: that point is simply redone
+            done[r.index] = r
+        return done
+    ckpt.mkdir(parents=True, exist_ok=True)
+    for p in ckpt.glob("point_*.json"):
+        p.unlink()
+    _write_atomic(manifest, {"fingerprint": fingerprint, "created_by": f"lpv_hinf {__version__}"})
+    return done
+
+
+# ---------------------------------------------------------------------------
+# the family
+# ---------------------------------------------------------------------------
+
+
+def _options_dict(options: Any) -> dict[str, Any]:
+    return dataclasses.asdict(options)
+
+
+def family_options(grid: GridFile) -> Any:
+    """Design options of a schedule: the grid's choices, and a simplification that
+    keeps the same structure at every point (no pole-zero cancellations, no
+    removal relative to the crossover: only roots above half the Nyquist
+    frequency go), so that neighbouring controllers have matching sections."""
+    from .design import DesignOptions
+
+    return DesignOptions(
+        weights=grid.weights,
+        sample_time=grid.sample_time,
+        solver=grid.solver,
+        evaluate_robustness=False,
+        baseline=False,
+        cross_check=False,
+        far_factor=1e12,
+        position_far_factor=1e12,
+        cancel_tol=0.0,
+    )
+
+
+def run_family(
+    grid: GridFile,
+    *,
+    options: Any = None,
+    executor: cf.Executor | None = None,
+    workers: int = 2,
+    checkpoint: Path | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    on_result: Callable[[PointResult], None] | None = None,
+) -> dict[tuple[int, ...], PointResult]:
+    """Design every grid point (in parallel) and return the results by index.
+
+    Parameters
+    ----------
+    grid : GridFile
+    options : DesignOptions, optional
+        Default: the grid's weights, sample time and solver; no robustness or
+        baseline evaluation (verification does that from the table).
+    executor : concurrent.futures.Executor, optional
+        Where to run the points (e.g. ``dask.distributed.Client(...).get_executor()``);
+        default a process pool with ``workers`` processes.
+    checkpoint : Path, optional
+        Directory of per-point checkpoints.
+    resume : bool
+        Reuse the points already in ``checkpoint`` (same grid and options only).
+    """
+
+    if options is None:
+        options = family_options(grid)
+    opts = _options_dict(options)
+    specs = grid.specs.as_dict() if grid.specs else None
+    points = grid_points(grid)
+    done: dict[tuple[int, ...], PointResult] = {}
+    if checkpoint is not None:
+        done = _open_checkpoint(Path(checkpoint), _fingerprint(grid, opts), resume)
+    jobs = [(idx, ax.as_dict(), specs, opts) for idx, ax in points if idx not in done]
+    results = dict(done)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(points), initial=len(done), desc="grid points", unit="pt", file=sys.stderr)
+    own = executor is None
+    if own:
+        if not isinstance(workers, int) or workers < 1:
+            raise GridFileError(f"--workers must be a positive integer, got {workers!r}")
+        _limit_threads()  # children inherit the environment: one BLAS thread each
+        import multiprocessing as mp
+
+        executor = cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+    try:
+        futures = {executor.submit(design_point, j): j[0] for j in jobs}
+        for fut in cf.as_completed(futures):
+            r = fut.result()
+            results[r.index] = r
+            if checkpoint is not None:
+                _write_atomic(Path(checkpoint) / _ckpt_name(r.index), r.to_json())
+            if on_result is not None:
+                on_result(r)
+            if bar is not None:
+                bar.update(1)
+                if not r.ok:
+                    bar.write(f"point {r.index} failed: {r.reason}")
+    except BaseException:
+        for f in futures:
+            f.cancel()
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+        if own:
+            executor.shutdown(wait=True, cancel_futures=True)
+    return results
+
+
+# ---------------------------------------------------------------------------
+# consistent sections
+# ---------------------------------------------------------------------------
+
+
+_REF_ANGLE = 0.1 * math.pi  # normalization frequency of every section (a tenth of Nyquist)
+
+
+def _normalize_sections(sos: np.ndarray) -> tuple[np.ndarray, float]:
+    """Sections scaled to unit gain at a fixed frequency (``0.1 pi`` rad/sample) and the total gain.
+
+    A fixed reference frequency keeps the normalization continuous in the
+    coefficients (unlike the DC gain, which an integrator section does not
+    have), and an identity padding section has unit gain there as well.
+    """
+    out = np.array(sos, float, copy=True)
+    z = np.exp(-1j * _REF_ANGLE * np.arange(3))
+    gain = 1.0
+    for r in out:
+        num = complex(np.dot(r[:3], z))
+        den = complex(np.dot(r[3:], z))
+        g = abs(num / den) if den != 0 and num != 0 else 1.0
+        lead = r[:3][np.nonzero(r[:3])[0][0]] if np.any(r[:3]) else 1.0
+        g = math.copysign(g, lead)
+        r[:3] /= g
+        gain *= g
+    return out, gain
+
+
+_IDENT = np.array([1.0, 0.0, 0.0, 1.0, 0.0, 0.0])
+
+
+def align_sections(sos_by_index: dict[tuple[int, ...], np.ndarray], shape: tuple[int, ...]) -> np.ndarray:
+    """Same number and order of sections at every point; NaN where a point failed.
+
+    Each point's sections are normalized (unit numerators, gain apart), padded
+    with identity sections to the largest count, and ordered to match an
+    already-ordered neighbour by a minimum-cost assignment of coefficient
+    vectors (breadth-first from the point nearest the grid centre); the
+    overall gain is then folded into the first section.
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    if not sos_by_index:
+        raise LpvHinfError("no grid point produced a controller")
+    n = max(np.asarray(s).shape[0] for s in sos_by_index.values())
+    norm: dict[tuple[int, ...], tuple[np.ndarray, float]] = {}
+    for idx, s in sos_by_index.items():
+        s2, g = _normalize_sections(np.asarray(s, float))
+        pad = np.repeat(_IDENT[None, :], n - s2.shape[0], axis=0)
+        norm[idx] = (np.vstack([s2, pad]), g)
+    centre = tuple((k - 1) / 2 for k in shape)
+    start = min(norm, key=lambda i: (sum((a - b) ** 2 for a, b in zip(i, centre)), i))
+    ordered: dict[tuple[int, ...], np.ndarray] = {start: norm[start][0]}
+    queue = deque([start])
+    while queue:
+        cur = queue.popleft()
+        for d in range(len(shape)):
+            for step in (-1, 1):
+                nb = list(cur)
+                nb[d] += step
+                nb = tuple(nb)
+                if nb in norm and nb not in ordered:
+                    ref = ordered[cur]
+                    s = norm[nb][0]
+                    cost = np.linalg.norm(ref[:, None, :] - s[None, :, :], axis=2)
+                    _, col = linear_sum_assignment(cost)
+                    ordered[nb] = s[col]
+                    queue.append(nb)
+    # points not connected to the start through ok neighbours: align to the start directly
+    for idx in norm:
+        if idx not in ordered:
+            cost = np.linalg.norm(ordered[start][:, None, :] - norm[idx][0][None, :, :], axis=2)
+            _, col = linear_sum_assignment(cost)
+            ordered[idx] = norm[idx][0][col]
+    out = np.full(tuple(shape) + (n, 6), np.nan)
+    for idx, s in ordered.items():
+        s = s.copy()
+        s[0, :3] *= norm[idx][1]
+        out[idx] = s
+    return out
+
+
+def coefficient_jumps(sos: np.ndarray, ok: np.ndarray) -> tuple[float, tuple[int, ...] | None, int | None]:
+    """Largest relative coefficient change between grid neighbours (both ok).
+
+    Returns (jump, index of the first point of the worst pair, axis).
+    """
+    worst, where, axis = 0.0, None, None
+    shape = ok.shape
+    for d in range(len(shape)):
+        a = np.take(sos, range(0, shape[d] - 1), axis=d)
+        b = np.take(sos, range(1, shape[d]), axis=d)
+        both = np.take(ok, range(0, shape[d] - 1), axis=d) & np.take(ok, range(1, shape[d]), axis=d)
+        scale = np.maximum(np.max(np.abs(a), axis=-1), np.max(np.abs(b), axis=-1))
+        rel = np.max(np.abs(a - b), axis=-1) / np.maximum(scale, 1e-300)
+        rel = np.max(rel, axis=-1)
+        rel = np.where(both, rel, 0.0)
+        if rel.size and rel.max() > worst:
+            worst = float(rel.max())
+            where = tuple(int(i) for i in np.unravel_index(int(np.argmax(rel)), rel.shape))
+            axis = d
+    return worst, where, axis
+
+
+# ---------------------------------------------------------------------------
+# table
+# ---------------------------------------------------------------------------
+
+
+def build_table(grid: GridFile, results: dict[tuple[int, ...], PointResult], *, options: Any = None):
+    """The gridded schedule table (format version 1) from the point results."""
+    from ..implement.table import ScheduleTable
+
+    shape = grid.shape
+    ok = np.zeros(shape, bool)
+    reason = np.full(shape, "", dtype=object)
+    for idx in np.ndindex(*shape):
+        r = results.get(idx)
+        if r is None:
+            reason[idx] = "not computed"
+        elif r.ok:
+            ok[idx] = True
+        else:
+            reason[idx] = r.reason or "failed"
+    vel = align_sections({i: np.asarray(r.velocity_sos) for i, r in results.items() if r.ok}, shape)
+    pos = align_sections({i: np.asarray(r.position_sos) for i, r in results.items() if r.ok}, shape)
+    keys = sorted({k for r in results.values() if r.ok for k in r.scalars})
+    point_data: dict[str, np.ndarray] = {}
+    verification: dict[str, np.ndarray] = {}
+    for k in keys:
+        arr = np.full(shape, np.nan)
+        for i, r in results.items():
+            if r.ok:
+                arr[i] = r.scalars.get(k, np.nan)
+        loop, *rest = k.split("/")
+        if loop in ("velocity", "position") and len(rest) == 1:
+            point_data[k] = arr
+        else:
+            verification["design_" + k.replace("/", "_")] = arr
+    plant: dict[str, Any] = {}
+    base = grid.axis.as_dict(include_limits=True)
+    names = list(grid.axes)
+    mesh = np.meshgrid(*[grid.axes[n] for n in names], indexing="ij")
+    for k, v in base.items():
+        plant[k] = mesh[names.index(k)].astype(float) if k in names else float(v)
+    jump, where, d = coefficient_jumps(vel, ok)
+    jump_p, where_p, d_p = coefficient_jumps(pos, ok)
+    provenance = {
+        "created_by": f"lpv_hinf {__version__}",
+        "solver": grid.solver,
+        "weights": grid.weights,
+        "specs": json.dumps(
+            grid.specs.as_dict() if grid.specs else "derived from each point's axis (docs/specs.md)"
+        ),
+        "grid_file": grid.source_text,
+        "options": json.dumps(dataclasses.asdict(options) if options is not None else {}, default=str),
+        "max_coefficient_jump": json.dumps(
+            {"velocity": [jump, where, d], "position": [jump_p, where_p, d_p]}
+        ),
+    }
+    status = (~ok).astype(np.int8)
+    return ScheduleTable.gridded(
+        sample_time=grid.sample_time,
+        parameter_names=tuple(names),
+        axes={n: np.asarray(grid.axes[n], float) for n in names},
+        plant=plant,
+        velocity_sos=vel,
+        position_sos=pos,
+        status=status,
+        status_reason=np.asarray(reason, dtype=str),
+        point_data=point_data,
+        verification=verification,
+        verification_attrs={"source": "design-time metrics; run 'lpv-hinf verify' for the checks"},
+        provenance=provenance,
+    ), {"velocity_jump": (jump, where, d), "position_jump": (jump_p, where_p, d_p)}
+
+
+def run_schedule(
+    grid_path: Path,
+    output: Path,
+    *,
+    workers: int = 2,
+    method: str = "gridded",
+    resume: bool = False,
+    allow_failures: bool = False,
+    solver: str | None = None,
+    executor: cf.Executor | None = None,
+) -> int:
+    """``lpv-hinf schedule``: design the family, write the table, print a summary."""
+    from ..implement.table import write_table
+
+    t0 = time.perf_counter()
+    grid = load_grid_file(grid_path)
+    if solver:
+        grid = dataclasses.replace(grid, solver=solver.upper())
+    output = Path(output)
+    if method == "polytopic":
+        from .polytopic_schedule import run_polytopic
+
+        return run_polytopic(grid, output, workers=workers, allow_failures=allow_failures)
+    ckpt = output.with_name(output.name + ".ckpt")
+    print(
+        f"scheduling {grid.name}: {' x '.join(map(str, grid.shape))} points over "
+        f"{', '.join(grid.parameter_names)} ({grid.weights} weights, {grid.solver}, {workers} workers)",
+        flush=True,
+    )
+    options = family_options(grid)
+    results = run_family(
+        grid, options=options, executor=executor, workers=workers, checkpoint=ckpt, resume=resume
+    )
+    table, info = build_table(grid, results, options=options)
+    write_table(output, table)
+    n = int(np.prod(grid.shape))
+    failed = [r for r in results.values() if not r.ok]
+    ok = [r for r in results.values() if r.ok]
+    g = [r.scalars["velocity/gamma"] for r in ok]
+    ts = [(r.scalars["velocity/discrete/link_settling"], r.scalars["f_ar"], r.index) for r in ok]
+    print(f"points: {n}, ok: {len(ok)}, failed: {len(failed)}")
+    if ok:
+        worst = max(ts, key=lambda x: x[0] * x[1])
+        print(f"velocity gamma range: {min(g):.4g} .. {max(g):.4g}")
+        print(
+            f"worst link settling (discrete): {worst[0]:.3g} s at {worst[2]} "
+            f"= {worst[0] * worst[1]:.2f} / f_ar (target <= 2 / f_ar)"
+        )
+        j = info["velocity_jump"]
+        print(
+            f"largest relative coefficient jump between neighbours: velocity {j[0]:.3g} "
+            f"at {j[1]} (axis {j[2]}), "
+            f"position {info['position_jump'][0]:.3g}"
+        )
+    for r in failed[:10]:
+        print(f"  failed {r.index}: {r.reason}")
+    print(f"wrote {output} in {time.perf_counter() - t0:.1f} s (checkpoint {ckpt})")
+    if failed and not allow_failures:
+        return 1
+    return 0
