@@ -66,6 +66,8 @@ class PointResult:
     reason: str = ""
     velocity_sos: list[list[float]] | None = None
     position_sos: list[list[float]] | None = None
+    velocity_zpk: dict[str, Any] | None = None
+    position_zpk: dict[str, Any] | None = None
     scalars: dict[str, float] = field(default_factory=dict)
     elapsed: float = 0.0
 
@@ -100,7 +102,7 @@ def design_point(
     try:
         from ..synthesis.specs import TimeSpecs, specs_from_axis
         from ..synthesis.weights import StandardChoices, ZeroPreservingChoices
-        from .design import DesignOptions, design_position, design_velocity, position_specs
+        from .design import DesignOptions, design_position, design_velocity, position_specs, zpk_dict
 
         axis = AxisParameters(**params)
         o = dict(opts_d)
@@ -132,6 +134,8 @@ def design_point(
             ok=True,
             velocity_sos=vel.sos.tolist(),
             position_sos=pos.sos.tolist(),
+            velocity_zpk=zpk_dict(vel.continuous),
+            position_zpk=zpk_dict(pos.continuous),
             scalars=sc,
             elapsed=time.perf_counter() - t0,
         )
@@ -444,6 +448,26 @@ def build_table(grid: GridFile, results: dict[tuple[int, ...], PointResult], *, 
             point_data[k] = arr
         else:
             verification["design_" + k.replace("/", "_")] = arr
+    for loop in ("velocity", "position"):
+        z = {i: r.velocity_zpk if loop == "velocity" else r.position_zpk for i, r in results.items() if r.ok}
+        z = {i: v for i, v in z.items() if v}
+        if z:
+            nz = max(len(v["zeros"]) for v in z.values())
+            npl = max(len(v["poles"]) for v in z.values())
+            zeros = np.full(shape + (max(nz, 1), 2), np.nan)
+            poles = np.full(shape + (max(npl, 1), 2), np.nan)
+            gain = np.full(shape, np.nan)
+            for i, v in z.items():
+                if v["zeros"]:
+                    zeros[i][: len(v["zeros"])] = v["zeros"]
+                if v["poles"]:
+                    poles[i][: len(v["poles"])] = v["poles"]
+                gain[i] = v["gain"]
+            # the delivered continuous controller (before Tustin): gain * prod(s - z) / prod(s - p),
+            # [re, im] rows padded with NaN; used by verification to re-check gamma
+            point_data[f"{loop}/continuous_zeros"] = zeros
+            point_data[f"{loop}/continuous_poles"] = poles
+            point_data[f"{loop}/continuous_gain"] = gain
     plant: dict[str, Any] = {}
     base = grid.axis.as_dict(include_limits=True)
     names = list(grid.axes)
