@@ -106,7 +106,10 @@ def _verify(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as exc:  # argparse: usage errors (2), --help / --version (0)
+        return int(exc.code or 0)
     t0 = time.perf_counter()
     try:
         code = {"design": _design, "schedule": _schedule, "verify": _verify}[args.command](args)

@@ -112,20 +112,20 @@ def test_rate_bounded_analysis_is_monotone_in_the_rate_bound():
     assert gammas[0] > 0.0
 
 
-def _damped_family() -> GriddedLPV:
-    """Two-state oscillator whose damping and stiffness move with the parameter."""
+def _rotating_family() -> GriddedLPV:
+    """A = -I + k [[0, 1], [-1, 0]]: quadratically stable (X = I), gain varies with k."""
 
     def fun(k):
-        A = np.array([[0.0, 1.0], [-k, -0.4 - 0.2 * k]])
-        B = np.array([[0.0], [1.0]])
-        C = np.array([[1.0, 0.3]])
+        A = np.array([[-1.0, k], [-k, -1.0]])
+        B = np.array([[1.0], [0.0]])
+        C = np.array([[1.0, 0.5]])
         return A, B, C, np.array([[0.05]])
 
-    return GriddedLPV.from_function({"k": np.linspace(0.5, 2.0, 5)}, fun)
+    return GriddedLPV.from_function({"k": np.linspace(0.0, 3.0, 7)}, fun)
 
 
 def test_rate_unbounded_bound_is_above_every_frozen_norm():
-    sys = _damped_family()
+    sys = _rotating_family()
     res = lpv_norm(sys, None, constant_basis())
     frozen = [_ab13dd(sys.A[j], sys.B[j], sys.C[j], sys.D[j]) for j in range(sys.npoints)]
     assert res.gamma >= max(frozen) * (1 - 1e-8)

@@ -912,7 +912,10 @@ def lpv_norm(
             "is A(rho) stable at every grid point, and is the basis rich enough?"
         )
     if not _ok(prob) or g.value is None:
-        raise SolverError(f"{solver} returned no usable solution (status {prob.status})")
+        raise SolverError(
+            f"{solver} returned no usable solution (status {prob.status}); the LMIs may be infeasible "
+            "(no Lyapunov matrix in this basis: try a richer basis or finite rate bounds)"
+        )
     Xv = np.array([0.5 * (x.value + x.value.T) for x in Xk])
     # Certificate: the smallest level at which every LMI holds for the returned X.
     Xgrid_s = np.einsum("kj,kab->jab", F, Xv)
@@ -1379,6 +1382,8 @@ def _reconstruct(S, Xg, Yg, dXg, dYg, verts_used, level, eps, solver, options, p
         recs.append(r)
         cons += r.constraints
     prob = cp.Problem(cp.Minimize(sum(r.size for r in recs)), cons)
+    if solver == "CLARABEL":  # dense 2n+nw+nz blocks: the chordal decomposition only costs time
+        options = {"chordal_decomposition_enable": False, **options}
     try:
         dt = _solve(prob, solver, options)
     except SolverError:
@@ -1599,6 +1604,13 @@ def lpv_synthesis(
         Yv = np.array([0.5 * (y.value + y.value.T) for y in lmis2.Yk])
         info["margin"] = float(lmis2.t.value)
         status = str(lmis2.problem.status)
+    # The reconstruction LMI is solved half-way between the level these X, Y
+    # certify and the target level: its solution (pushed to the boundary by the
+    # norm objective) then meets the target level with a margin.
+    gamma_xy = lmis2.certificate(Xv, Yv, level) if ok2 else lmis.certificate(Xv, Yv, level)
+    info["gamma_xy_certified"] = gamma_xy
+    level_rec = 0.5 * (gamma_xy + level) if gamma_xy < level else level
+    info["reconstruction_level"] = level_rec
     # Lyapunov matrices and their partial derivatives on the grid (scaled coordinates).
     Xg = np.einsum("kj,kab->jab", Fx, Xv)
     Yg = np.einsum("kj,kab->jab", Fy, Yv)
@@ -1616,13 +1628,15 @@ def lpv_synthesis(
     Nc = _constant_N(Xg[j0], Yg[j0])
     info["central_point"] = j0
     info["N"] = Nc / sc["d"][:, None]  # in the original state coordinates (x = diag(d) x~)
-    ctrl, dt = _reconstruct(S, Xg, Yg, dXg, dYg, verts_used, level, eps_rec, solver, options, range(N), Nc)
+    ctrl, dt = _reconstruct(
+        S, Xg, Yg, dXg, dYg, verts_used, level_rec, eps_rec, solver, options, range(N), Nc
+    )
     timings["solve"] += dt
     if ctrl is None:
         # Point by point, raising the level a little where needed.
         ctrl = []
         for j in range(N):
-            lev = level
+            lev = level_rec
             out = None
             for attempt in range(6):
                 out, dt = _reconstruct(
@@ -1637,7 +1651,7 @@ def lpv_synthesis(
                 raise SynthesisError(
                     f"controller reconstruction failed at grid point {where} ({solver}); try a larger backoff"
                 )
-            if lev > level:
+            if lev > level_rec:
                 info.setdefault("reconstruction_level_raised", {})[j] = lev
             ctrl.append(out[0])
         level = max([level] + list(info.get("reconstruction_level_raised", {}).values()))

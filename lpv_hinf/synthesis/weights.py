@@ -42,6 +42,7 @@ __all__ = [
     "zpk_ss",
     "StandardChoices",
     "ZeroPreservingChoices",
+    "SCHEDULE_CHOICES",
     "paper_zero_preserving_choices",
     "standard_weights",
     "zero_preserving_weights",
@@ -280,6 +281,21 @@ class ZeroPreservingChoices:
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+
+#: Choices tuned for a *schedule*: the worst case over the corners and the centre of the
+#: paper axis grid (link inertia 0.6-1.6 x nominal, stiffness +-30 %) of the same cost as
+#: :class:`ZeroPreservingChoices` (docs/weights.md).  Every corner then meets the reference
+#: targets (link settling <= 1.4 / f_ar, overshoot <= 3 %, zeta_min >= 0.25), at the price of
+#: load rejection (IAE about 1.2 x the PI baseline's at the nominal point, against 0.85 x with
+#: the single-point defaults).
+SCHEDULE_CHOICES = ZeroPreservingChoices(
+    extra_pole_ratio=12.15,
+    dipole_zero_ratio=0.2196,
+    dipole_spread=0.1011,
+    disturbance_gain=0.3526,
+    disturbance_corner_ratio=0.7828,
+)
 
 
 def paper_zero_preserving_choices() -> ZeroPreservingChoices:

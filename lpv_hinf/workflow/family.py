@@ -217,9 +217,11 @@ def family_options(grid: GridFile) -> Any:
     keeps the same structure at every point (no pole-zero cancellations, no
     removal relative to the crossover: only roots above half the Nyquist
     frequency go), so that neighbouring controllers have matching sections."""
+    from ..synthesis.weights import SCHEDULE_CHOICES
     from .design import DesignOptions
 
     return DesignOptions(
+        zero_preserving=SCHEDULE_CHOICES,
         weights=grid.weights,
         sample_time=grid.sample_time,
         solver=grid.solver,

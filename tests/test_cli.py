@@ -1,0 +1,58 @@
+"""Command line: exit codes and one-line messages on bad input (DESIGN.md, Command line)."""
+
+import json
+
+import pytest
+
+from lpv_hinf.cli import main
+
+
+def run(capsys, *args):
+    code = main(list(args))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_design_bad_axis_file(tmp_path, capsys):
+    p = tmp_path / "a.toml"
+    p.write_text("[axis]\nmotor_inertia = 0.01\nlink_inertia = nan\n")
+    code, _, err = run(capsys, "design", "--axis", str(p), "--out", str(tmp_path / "o"))
+    assert code == 2
+    assert err.count("\n") == 1 and "link_inertia" in err and "Traceback" not in err
+
+
+def test_design_missing_file(tmp_path, capsys):
+    code, _, err = run(capsys, "design", "--axis", str(tmp_path / "nope.toml"))
+    assert code == 2 and "no such file" in err
+
+
+def test_bad_arguments(capsys):
+    code, _, err = run(capsys, "design")
+    assert code == 2 and err.startswith("lpv-hinf: error:")
+    code, _, err = run(capsys, "design", "--example", "paper", "--sample-time", "-1")
+    assert code == 2 and "sample-time" in err
+
+
+def test_schedule_bad_grid(tmp_path, capsys):
+    p = tmp_path / "g.toml"
+    p.write_text("[axis]\nfoo = 1\n")
+    code, _, err = run(capsys, "schedule", str(p), "-o", str(tmp_path / "t.h5"))
+    assert code == 2 and "foo" in err
+
+
+def test_verify_corrupt_table(tmp_path, capsys):
+    p = tmp_path / "t.h5"
+    p.write_bytes(b"not an hdf5 file")
+    code, _, err = run(capsys, "verify", str(p))
+    assert code == 2 and err.count("\n") == 1
+
+
+@pytest.mark.slow
+def test_design_example_writes_design_json(tmp_path, capsys):
+    out = tmp_path / "o"
+    code, stdout, _ = run(capsys, "design", "--example", "stiff", "--out", str(out), "--no-baseline")
+    assert code == 0, stdout
+    doc = json.loads((out / "design.json").read_text())
+    assert doc["weights"] == "zero-preserving" and doc["velocity"]["sos"]
+    assert (out / "velocity_step.png").stat().st_size > 10_000
+    assert "velocity" in stdout and "gamma_opt" in stdout

@@ -1,0 +1,55 @@
+"""Prewarped Tustin in pole-zero form, second-order sections (scipy sos layout)."""
+
+import math
+
+import control
+import numpy as np
+import pytest
+import scipy.signal as sig
+
+from lpv_hinf.errors import LpvHinfError
+from lpv_hinf.implement.discrete import discretize, sos_ss, sos_stable, sos_to_tf, zpk_to_sos
+
+
+def test_prewarped_tustin_matches_at_the_crossover():
+    K = control.tf([0.5, 40, 900], [1, 60, 0]) * control.tf([1], [1 / 800, 1])
+    Ts, wc = 5e-4, 120.0
+    sos = discretize(K, Ts, prewarp=wc)
+    Kd = sos_ss(sos, Ts)
+    hc = complex(K(1j * wc))
+    hd = complex(np.asarray(Kd(np.exp(1j * wc * Ts))).reshape(()))
+    assert abs(hd - hc) / abs(hc) < 1e-9  # exact at the prewarping frequency: the phase margin is kept
+
+
+def test_integrator_maps_to_z_equals_one_and_sections_are_valid():
+    K = control.tf([1.0, 3.0], [1.0, 0.0])  # PI
+    sos = discretize(K, 1e-3)
+    assert sos.shape[1] == 6 and np.all(sos[:, 3] == 1.0)
+    assert sos_stable(sos)
+    a = sos[0, 3:]
+    assert abs(np.polyval(a, 1.0)) < 1e-12  # pole exactly at z = 1
+
+
+def test_sos_matches_scipy_filtering():
+    K = control.tf([2.0, 30.0, 500.0], [1.0, 25.0, 400.0, 0.0])
+    Ts = 1e-3
+    sos = discretize(K, Ts, prewarp=50.0)
+    b, a = sig.sos2tf(sos)
+    x = np.random.default_rng(0).standard_normal(500)
+    y1 = sig.sosfilt(sos, x)
+    y2 = sig.lfilter(b, a, x)
+    np.testing.assert_allclose(y1, y2, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(np.asarray(sos_to_tf(sos, Ts).num[0][0]), b / a[0] * a[0], rtol=1e-9)
+
+
+def test_padding_and_errors():
+    z = np.array([0.5])
+    p = np.array([0.9, 0.8])
+    s = zpk_to_sos(z, p, 2.0, 1e-3, n_sections=3)
+    assert s.shape == (3, 6)
+    np.testing.assert_array_equal(s[1:], [[1, 0, 0, 1, 0, 0]] * 2)
+    with pytest.raises(LpvHinfError, match="only 1 allowed"):
+        zpk_to_sos(np.zeros(0), np.array([0.9, 0.8, 0.7]), 1.0, 1e-3, n_sections=1)
+    with pytest.raises(LpvHinfError, match="prewarp"):
+        discretize(control.tf([1], [1, 1]), 1e-3, prewarp=math.pi / 1e-3 * 2)
+    assert not sos_stable(np.array([[1, 0, 0, 1, -2.1, 1.1]]))

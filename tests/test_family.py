@@ -1,0 +1,95 @@
+"""The family of designs over a grid: parallel run, checkpoints and resume, consistent sections."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from lpv_hinf import Schedule
+from lpv_hinf.implement.table import read_table
+from lpv_hinf.workflow.family import align_sections, build_table, family_options, run_family
+from lpv_hinf.workflow.gridfile import parse_grid
+
+AXIS = {
+    "motor_inertia": 0.009665199381804842, "link_inertia": 1547.0, "gear_ratio": 237.85342794284657,
+    "stiffness": 2401201.61293671, "damping": 2003.0954025023814, "motor_friction": 0.009938086488590918,
+    "link_friction": 7.86558869341982, "torque_constant": 1.053589, "current_limit": 40.0,
+}
+
+
+@pytest.fixture(scope="module")
+def grid():
+    d = {"name": "t", "axis": AXIS, "schedule": {"link_inertia": {"values": [1300.0, 1800.0]},
+                                                   "stiffness": {"values": [2.2e6, 2.6e6]}}}
+    return parse_grid(d, "t.toml", text=json.dumps(d))
+
+
+@pytest.fixture(scope="module")
+def full_run(grid, tmp_path_factory):
+    ck = tmp_path_factory.mktemp("ck") / "t.ckpt"
+    res = run_family(grid, options=family_options(grid), workers=2, checkpoint=ck, progress=False)
+    return res, ck
+
+
+def test_every_point_designed_and_tabled(grid, full_run, tmp_path):
+    res, _ = full_run
+    assert len(res) == 4 and all(r.ok for r in res.values()), [r.reason for r in res.values()]
+    table, info = build_table(grid, res, options=family_options(grid))
+    from lpv_hinf.implement.table import write_table
+
+    p = tmp_path / "t.h5"
+    write_table(p, table)
+    t = read_table(p)
+    n = t.velocity_sos.shape[-2]
+    assert t.velocity_sos.shape == (2, 2, n, 6) and np.all(t.status == 0)
+    # same number and order of sections: neighbouring coefficients are close
+    assert info["velocity_jump"][0] < 0.5
+    s = Schedule.load(p)
+    c = s.controller_at("velocity", link_inertia=1550.0, stiffness=2.4e6)
+    assert np.all(np.isfinite(c.sos))
+
+
+def test_resume_after_a_kill_gives_the_same_results(grid, full_run, tmp_path):
+    res, ck = full_run
+    ck2 = tmp_path / "t.ckpt"
+    shutil.copytree(ck, ck2)
+    # a killed run: two points finished, one torn file
+    files = sorted(ck2.glob("point_*.json"))
+    files[0].unlink()
+    files[1].write_text('{"index": [0, ')
+    calls = []
+    res2 = run_family(grid, options=family_options(grid), workers=1, checkpoint=ck2, resume=True,
+                      progress=False, on_result=calls.append)
+    assert len(calls) == 2  # only the missing and the torn point were redone
+    for idx, r in res.items():
+        np.testing.assert_array_equal(np.asarray(r.velocity_sos), np.asarray(res2[idx].velocity_sos))
+        np.testing.assert_array_equal(np.asarray(r.position_sos), np.asarray(res2[idx].position_sos))
+
+
+def test_resume_refuses_another_grid(grid, full_run, tmp_path):
+    from lpv_hinf.errors import GridFileError
+
+    _, ck = full_run
+    other = parse_grid({"axis": AXIS, "schedule": {"link_inertia": {"values": [1000.0, 2000.0]}}}, "o.toml",
+                       text="other")
+    with pytest.raises(GridFileError, match="different grid"):
+        run_family(other, options=family_options(other), workers=1, checkpoint=ck, resume=True, progress=False)
+
+
+def test_a_failed_point_is_recorded_with_its_reason(grid, full_run):
+    res, _ = full_run
+    bad = dict(res)
+    r = bad[(1, 1)]
+    bad[(1, 1)] = type(r)(index=(1, 1), ok=False, reason="velocity loop: no central controller")
+    table, _ = build_table(grid, bad, options=family_options(grid))
+    assert table.status[1, 1] == 1 and "central" in table.status_reason[1, 1]
+    assert np.all(np.isnan(table.velocity_sos[1, 1]))
+
+
+def test_align_sections_reorders_to_match_neighbours():
+    a = np.array([[1, -0.5, 0, 1, -0.9, 0], [1, 0.2, 0.1, 1, -1.5, 0.6]], float)
+    b = a[::-1].copy()
+    out = align_sections({(0,): a, (1,): b}, (2,))
+    np.testing.assert_allclose(out[0, 1:, 3:], out[1, 1:, 3:])
+    np.testing.assert_allclose(out[0, :, 3:], out[1, :, 3:])
