@@ -10,8 +10,8 @@ For a loop (continuous or discrete) and its axis:
 * ``||S||_inf``, ``||T||_inf``, gain / phase / disk margins;
 * load disturbance: a unit current step at the plant input; the integrated
   absolute motor-velocity error over 2 s (IAE), the peak link-velocity
-  deviation and whether the link rings (twist velocity still above 5 % of its
-  peak in the last quarter of the window).
+  deviation and whether the link rings (twist velocity, motor minus link, still
+  above 5 % of its peak half a second after the step).
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ __all__ = [
 
 LOAD_WINDOW = 2.0  # s, the IAE window of DESIGN.md
 RING_FRACTION = 0.05
+RING_AFTER = 0.5  # s
 
 
 @dataclass(frozen=True)
@@ -291,9 +292,9 @@ def loop_metrics(
     ilv = loop.index(tw[1])
     link_peak = float(np.max(np.abs(yd[ilv])))
     twist = yd[loop.index(tw[0])] - yd[ilv]
-    tail = twist[int(0.75 * twist.size) :]
+    tail = twist[td >= RING_AFTER]
     peak = float(np.max(np.abs(twist))) if twist.size else 0.0
-    rings = bool(peak > 0 and np.max(np.abs(tail)) > RING_FRACTION * peak)
+    rings = bool(peak > 0 and tail.size and np.max(np.abs(tail)) > RING_FRACTION * peak)
     return LoopMetrics(
         stable=True,
         motor=motor,
