@@ -118,7 +118,7 @@ def simulate(
     A, B, C, D = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
     b = B[:, u_index : u_index + 1]
     d = D[:, u_index]
-    if sys.isdtime():
+    if sys.isdtime(strict=True):
         h = float(sys.dt)
         Ad, bd = A, b
     else:
@@ -153,7 +153,7 @@ def damping_of(poles: np.ndarray, Ts: float | None = None) -> tuple[np.ndarray, 
 
 def zeta_min(sys: control.StateSpace) -> tuple[float, float]:
     """Smallest damping ratio of the poles of ``sys`` and the frequency of that pole."""
-    Ts = float(sys.dt) if sys.isdtime() else None
+    Ts = float(sys.dt) if sys.isdtime(strict=True) else None
     poles = np.linalg.eigvals(np.asarray(sys.A, float)) if sys.nstates else np.zeros(0)
     if poles.size == 0:
         return 1.0, 0.0
@@ -171,7 +171,7 @@ def _sens(L: control.StateSpace) -> tuple[control.StateSpace, control.StateSpace
     As = A - k * B @ C
     Bs = k * B
     Cs = -k * C
-    dt = L.dt if L.isdtime() else 0
+    dt = L.dt if L.isdtime(strict=True) else 0
     S = control.ss(As, Bs, Cs, [[k]], dt)
     T = control.ss(As, Bs, -Cs, [[1.0 - k]], dt)
     return S, T
@@ -180,7 +180,7 @@ def _sens(L: control.StateSpace) -> tuple[control.StateSpace, control.StateSpace
 def freqresp(sys: control.StateSpace, w: np.ndarray) -> np.ndarray:
     """SISO frequency response at ``w`` [rad/s] by one eigendecomposition (fallback: python-control)."""
     s = control.ss(sys)
-    x = np.exp(1j * w * float(s.dt)) if s.isdtime() else 1j * w
+    x = np.exp(1j * w * float(s.dt)) if s.isdtime(strict=True) else 1j * w
     A, B, C, D = (np.asarray(m, float) for m in (s.A, s.B, s.C, s.D))
     if A.shape[0] == 0:
         return np.full(w.shape, complex(D.reshape(())))
@@ -208,7 +208,7 @@ def classical_margins(L: control.StateSpace, *, n_freq: int = 4000) -> tuple[flo
     L = control.ss(L)
     poles = np.abs(np.linalg.eigvals(np.asarray(L.A))) if L.nstates else np.array([1.0])
     lo = max(1e-4, 1e-2 * float(np.min(poles[poles > 1e-9], initial=1.0)))
-    hi = math.pi / float(L.dt) * 0.999 if L.isdtime() else 1e3 * float(np.max(poles, initial=1.0))
+    hi = math.pi / float(L.dt) * 0.999 if L.isdtime(strict=True) else 1e3 * float(np.max(poles, initial=1.0))
     w = np.logspace(math.log10(lo), math.log10(hi), n_freq)
     h = freqresp(L, w).reshape(-1)
     mag = np.abs(h)
@@ -238,7 +238,7 @@ def disk_margin(L: control.StateSpace) -> float:
     """
     S, _ = _sens(control.ss(L))
     A, B, C, D = S.A, S.B, S.C, S.D
-    n = hinf_norm(control.ss(A, B, 2 * np.asarray(C), 2 * np.asarray(D) - 1.0, S.dt if S.isdtime() else 0))[0]
+    n = hinf_norm(control.ss(A, B, 2 * np.asarray(C), 2 * np.asarray(D) - 1.0, S.dt if S.isdtime(strict=True) else 0))[0]
     return 2.0 / n if n > 0 else math.inf
 
 

@@ -36,9 +36,9 @@ def spectral_abscissa(sys: control.StateSpace) -> float:
     """Largest real part (continuous) or largest modulus (discrete) of the poles."""
     A = _abcd(sys)[0]
     if A.size == 0:
-        return -math.inf if not sys.isdtime() else 0.0
+        return -math.inf if not sys.isdtime(strict=True) else 0.0
     ev = np.linalg.eigvals(A)
-    return float(np.max(np.abs(ev))) if sys.isdtime() else float(np.max(ev.real))
+    return float(np.max(np.abs(ev))) if sys.isdtime(strict=True) else float(np.max(ev.real))
 
 
 def is_stable(sys: control.StateSpace, *, margin: float = 0.0) -> bool:
@@ -48,7 +48,7 @@ def is_stable(sys: control.StateSpace, *, margin: float = 0.0) -> bool:
     |p| < 1 - margin (discrete).
     """
     a = spectral_abscissa(sys)
-    return a < 1.0 - margin if sys.isdtime() else a < -margin
+    return a < 1.0 - margin if sys.isdtime(strict=True) else a < -margin
 
 
 def hinf_norm(sys: control.StateSpace, *, tol: float = 1e-10) -> tuple[float, float]:
@@ -82,9 +82,9 @@ def hinf_norm(sys: control.StateSpace, *, tol: float = 1e-10) -> tuple[float, fl
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
     if n == 0:
         return float(np.linalg.norm(D, 2)) if D.size else 0.0, 0.0
-    dico = "D" if sys.isdtime() else "C"
+    dico = "D" if sys.isdtime(strict=True) else "C"
     gpeak, fpeak = slycot.ab13dd(dico, "I", "S", "D", n, m, p, A, np.eye(n), B, C, D, tol=tol)
-    if sys.isdtime():
+    if sys.isdtime(strict=True):
         fpeak = float(fpeak) / float(sys.dt)
     return float(gpeak), float(fpeak)
 
@@ -103,7 +103,7 @@ def hinf_level_certified(sys: control.StateSpace, level: float, *, rtol: float =
     if not is_stable(sys):
         return False
     A, B, C, D = _abcd(sys)
-    if sys.isdtime():
+    if sys.isdtime(strict=True):
         # Bilinear map z = (1+s)/(1-s): norm-preserving, stable -> stable.
         n = A.shape[0]
         I = np.eye(n)

@@ -28,7 +28,7 @@ Curve = tuple[str, ClosedLoop, dict]  # label, loop, matplotlib style
 def freq_mag(sys: control.LTI, w: np.ndarray) -> np.ndarray:
     """|sys(jw)| (or |sys(e^{jwTs})| for discrete systems)."""
     s = control.ss(sys)
-    x = np.exp(1j * w * float(s.dt)) if s.isdtime() else 1j * w
+    x = np.exp(1j * w * float(s.dt)) if s.isdtime(strict=True) else 1j * w
     return np.abs(np.asarray(s(x)).reshape(-1))
 
 
@@ -113,7 +113,7 @@ def plot_bode(controllers: Sequence[tuple[str, control.LTI]], path: str | Path, 
     fig, axs = plt.subplots(2, 1, figsize=(7, 6), sharex=True, constrained_layout=True)
     for label, K in controllers:
         s = control.ss(K)
-        if s.isdtime():
+        if s.isdtime(strict=True):
             ww = w[w < math.pi / float(s.dt)]
             h = np.asarray(s(np.exp(1j * ww * float(s.dt)))).reshape(-1)
         else:

@@ -135,7 +135,7 @@ def zpk_to_sos(
 def to_sos(Kd: control.LTI, *, n_sections: int | None = None) -> np.ndarray:
     """Second-order sections of a discrete SISO controller given as an LTI object."""
     Kt = control.ss(Kd)
-    if not Kt.isdtime():
+    if not Kt.isdtime(strict=True):
         raise LpvHinfError("to_sos needs a discrete-time controller")
     z = Kt.zeros()
     p = Kt.poles()
