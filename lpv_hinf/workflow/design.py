@@ -158,9 +158,26 @@ def _loop_json(d: LoopDesign) -> dict[str, Any]:
         "crossover_rad_s": d.crossover,
         "metrics": {k: v.as_dict() for k, v in d.metrics.items()},
         "weights": _jsonable(d.weights.params),
-        "simplification": d.simplification.summary(),
+        "simplification": d.simplification.summary() | _simplification_effect(d),
         "full_order": int(d.synthesis.controller.nstates),
         "timings_s": d.synthesis.timings,
+    }
+
+
+def _simplification_effect(d: LoopDesign) -> dict[str, Any]:
+    """What simplifying the full-order controller changed (||S||, link metrics)."""
+    full, simp = d.metrics.get("full_order"), d.metrics.get("continuous")
+    if full is None or simp is None or not (full.stable and simp.stable):
+        return {}
+    return {
+        "sensitivity_peak_full": full.sensitivity_peak,
+        "sensitivity_peak_simplified": simp.sensitivity_peak,
+        "link_settling_full": full.link.settling_time,
+        "link_settling_simplified": simp.link.settling_time,
+        "link_overshoot_full": full.link.overshoot,
+        "link_overshoot_simplified": simp.link.overshoot,
+        "zeta_min_full": full.zeta_min,
+        "zeta_min_simplified": simp.zeta_min,
     }
 
 
@@ -323,6 +340,8 @@ def design_position(
     d = LoopDesign("position", W, syn, simp, Kc, Kd, sos, wc)
     Ts = options.sample_time
     d.metrics["continuous"] = position_metrics(axis, velocity.continuous, Kc)
+    if options.evaluate_robustness:
+        d.metrics["full_order"] = position_metrics(axis, velocity.continuous, syn.controller)
     d.metrics["discrete"] = position_metrics(axis, velocity.discrete, Kd, Ts=Ts)
     if options.evaluate_robustness:
         ax30 = axis.with_(link_inertia=axis.link_inertia * ROBUSTNESS_INERTIA_FACTOR)
