@@ -420,6 +420,23 @@ def coefficient_jumps(sos: np.ndarray, ok: np.ndarray) -> tuple[float, tuple[int
 # ---------------------------------------------------------------------------
 
 
+#: Link targets of a schedule point (velocity loop, discrete time), f_ar the point's anti-resonance [Hz].
+TARGET_SETTLING_PERIODS = 2.0
+TARGET_OVERSHOOT = 0.10
+TARGET_ZETA = 0.2
+
+
+def _meets_targets(sc: dict[str, float]) -> bool:
+    f = sc.get("f_ar", math.nan)
+    return bool(
+        sc.get("velocity/discrete/stable", 0.0) == 1.0
+        and sc.get("velocity/discrete/link_settling", math.inf) * f <= TARGET_SETTLING_PERIODS
+        and sc.get("velocity/discrete/link_overshoot", math.inf) <= TARGET_OVERSHOOT
+        and sc.get("velocity/discrete/zeta_min", -1.0) >= TARGET_ZETA
+        and sc.get("position/discrete/stable", 0.0) == 1.0
+    )
+
+
 def build_table(grid: GridFile, results: dict[tuple[int, ...], PointResult], *, options: Any = None):
     """The gridded schedule table (format version 1) from the point results."""
     from ..implement.table import ScheduleTable
@@ -476,6 +493,12 @@ def build_table(grid: GridFile, results: dict[tuple[int, ...], PointResult], *, 
     mesh = np.meshgrid(*[grid.axes[n] for n in names], indexing="ij")
     for k, v in base.items():
         plant[k] = mesh[names.index(k)].astype(float) if k in names else float(v)
+    # the schedule's link targets, scaled to each point's anti-resonance (discrete time)
+    meets = np.zeros(shape, bool)
+    for i, r in results.items():
+        if r.ok:
+            meets[i] = _meets_targets(r.scalars)
+    verification["meets_link_targets"] = meets.astype(np.int8)
     jump, where, d = coefficient_jumps(vel, ok)
     jump_p, where_p, d_p = coefficient_jumps(pos, ok)
     provenance = {
@@ -561,6 +584,17 @@ def run_schedule(
             f"largest relative coefficient jump between neighbours: velocity {j[0]:.3g} "
             f"at {j[1]} (axis {j[2]}), "
             f"position {info['position_jump'][0]:.3g}"
+        )
+    below = [r for r in ok if not _meets_targets(r.scalars)]
+    print(
+        f"points meeting the link targets (settling <= {TARGET_SETTLING_PERIODS:g}/f_ar, overshoot <= "
+        f"{TARGET_OVERSHOOT:.0%}, zeta_min >= {TARGET_ZETA}, discrete): {len(ok) - len(below)} of {n}"
+    )
+    for r in below[:20]:
+        s = r.scalars
+        print(
+            f"  below target {r.index}: settling {s['velocity/discrete/link_settling'] * s['f_ar']:.2f}/f_ar, "
+            f"overshoot {s['velocity/discrete/link_overshoot']:.1%}, zeta_min {s['velocity/discrete/zeta_min']:.3f}"
         )
     for r in failed[:10]:
         print(f"  failed {r.index}: {r.reason}")
