@@ -592,10 +592,9 @@ def run_schedule(
     )
     for r in below[:20]:
         s = r.scalars
-        print(
-            f"  below target {r.index}: settling {s['velocity/discrete/link_settling'] * s['f_ar']:.2f}/f_ar, "
-            f"overshoot {s['velocity/discrete/link_overshoot']:.1%}, zeta_min {s['velocity/discrete/zeta_min']:.3f}"
-        )
+        ts = s["velocity/discrete/link_settling"] * s["f_ar"]
+        os_, zm = s["velocity/discrete/link_overshoot"], s["velocity/discrete/zeta_min"]
+        print(f"  below target {r.index}: settling {ts:.2f}/f_ar, overshoot {os_:.1%}, zeta_min {zm:.3f}")
     for r in failed[:10]:
         print(f"  failed {r.index}: {r.reason}")
     print(f"wrote {output} in {time.perf_counter() - t0:.1f} s (checkpoint {ckpt})")
