@@ -140,14 +140,18 @@ def simulate(
 
 
 def damping_of(poles: np.ndarray, Ts: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(damping ratios, natural frequencies) of poles; discrete poles mapped by ``ln(z)/Ts``."""
+    """(damping ratios, natural frequencies) of poles; discrete poles mapped by ``ln(z)/Ts``.
+
+    A discrete pole at ``z = 0`` (a pure delay) is infinitely fast: damping 1.
+    """
     p = np.asarray(poles, dtype=complex)
     if Ts is not None:
-        with np.errstate(divide="ignore"):
-            p = np.log(p) / Ts
+        zero = np.abs(p) == 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            p = np.where(zero, -np.inf, np.log(np.where(zero, 1.0, p)) / Ts)
     w = np.abs(p)
     with np.errstate(invalid="ignore", divide="ignore"):
-        z = np.where(w > 0, -p.real / np.where(w > 0, w, 1.0), 1.0)
+        z = np.where((w > 0) & np.isfinite(w), -p.real / np.where(w > 0, w, 1.0), 1.0)
     return z, w
 
 
