@@ -105,8 +105,6 @@ def mixed_sensitivity_plant(
     WT: control.LTI | None = None,
     WU: control.LTI | float | None = None,
     Wd: control.LTI | float | None = None,
-    *,
-    WTG: control.LTI | None = None,
 ) -> GeneralizedPlant:
     """Mixed-sensitivity generalized plant for a SISO loop.
 
@@ -128,26 +126,19 @@ def mixed_sensitivity_plant(
         control signal.
     Wd : LTI or float or None
         Weight (scaling) of the input disturbance channel; ``None`` omits it.
-    WTG : LTI, optional
-        The product ``WT * G`` realized as one block, fed by the plant input.
-        Use it instead of ``WT`` when ``WT`` itself is improper (a target
-        ``T*`` of relative degree >= 1, as any strictly proper loop has) but
-        ``WT * G`` is proper.
 
     Returns
     -------
     GeneralizedPlant
         States ordered plant, WS, WT, WU, Wd (each in its own realization).
     """
-    if WTG is not None and WT is not None:
-        raise LpvHinfError("mixed_sensitivity_plant: give WT or WTG, not both")
     Gs = _as_ss(G)
     if Gs.ninputs != 1 or Gs.noutputs != 1:
         raise LpvHinfError("mixed_sensitivity_plant: G must be SISO")
     blocks = [
         ("G", Gs),
         ("WS", _as_ss(WS)),
-        ("WT", _as_ss(WT) if WTG is None else _as_ss(WTG)),
+        ("WT", _as_ss(WT)),
         ("WU", _as_ss(WU)),
         ("Wd", _as_ss(Wd)),
     ]
@@ -212,8 +203,6 @@ def mixed_sensitivity_plant(
     u_w = np.zeros(nw + 1)
     u_w[iu] = 1.0
     feeds = {"WS": (e_x, e_w), "WT": (y_x, y_w), "WU": (u_x, u_w)}
-    if WTG is not None:
-        feeds["WT"] = (u_in_x, u_in_w)
     for row, n in enumerate(z_names):
         sx, Aw, Bw, Cw, Dw = blk(n)
         fx, fw = feeds[n]

@@ -11,7 +11,6 @@ baseline.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -22,11 +21,11 @@ import numpy as np
 
 from .. import __version__
 from ..analysis.baseline import pi_controller, tune_pi, tune_position_p
-from ..analysis.loops import ClosedLoop, position_loop, velocity_loop
+from ..analysis.loops import position_loop, velocity_loop
 from ..analysis.metrics import LoopMetrics, loop_metrics
 from ..errors import SpecError, SynthesisError
 from ..implement.discrete import DEFAULT_SAMPLE_TIME, discretize, sos_ss
-from ..model.axis import AxisParameters, anti_resonance, axis_ss
+from ..model.axis import AxisParameters, axis_ss
 from ..synthesis.hinf import SynthesisResult, synthesize
 from ..synthesis.reduce import Simplification, crossover_frequency, simplify_controller, zpk
 from ..synthesis.specs import TimeSpecs, specs_from_axis
@@ -424,14 +423,3 @@ def design_axis(
     base = baseline_design(axis, specs, pspecs, options.sample_time) if options.baseline else None
     return AxisDesign(axis, specs, pspecs, options, vel, pos, base, elapsed=time.perf_counter() - t0)
 
-
-def with_options(options: DesignOptions, **changes: Any) -> DesignOptions:
-    """Copy of ``options`` with some fields changed."""
-    return dataclasses.replace(options, **changes)
-
-
-def anti_resonance_hz(axis: AxisParameters) -> float:
-    return anti_resonance(axis)[0] / (2 * math.pi)
-
-
-_ = ClosedLoop  # re-exported type used in annotations of callers
