@@ -19,7 +19,7 @@ import numpy as np
 
 from ..model.axis import AxisParameters, axis_ss
 
-__all__ = ["ClosedLoop", "close_loop", "velocity_loop", "position_plant", "position_loop", "zoh"]
+__all__ = ["timebase", "ClosedLoop", "close_loop", "velocity_loop", "position_plant", "position_loop", "zoh"]
 
 
 @dataclass(frozen=True)
@@ -37,6 +37,11 @@ class ClosedLoop:
 
     def index(self, name: str) -> int:
         return self.outputs.index(name)
+
+
+def timebase(sys: control.LTI) -> float:
+    """The sample time of a discrete system, 0 for a continuous one (or a static gain)."""
+    return sys.dt if sys.isdtime(strict=True) else 0
 
 
 def zoh(sys: control.StateSpace, Ts: float) -> control.StateSpace:
@@ -99,7 +104,7 @@ def close_loop(P: control.StateSpace, C: control.StateSpace, out_names: tuple[st
     Cu = np.hstack([u_xp, u_xc])
     Dy = np.hstack([du * u_r, du * u_d + dd])
     Du = np.array([[u_r, u_d]])
-    dt = P.dt if P.isdtime(strict=True) else 0
+    dt = timebase(P)
     sys = control.ss(A, B, np.vstack([Cy, Cu]), np.vstack([Dy, Du]), dt)
     L = control.series(C, control.ss(Ap, bu, c1, du[:1], dt))
     return ClosedLoop(sys=sys, L=control.ss(L), outputs=tuple(out_names) + ("u",))
@@ -110,7 +115,7 @@ def _plant_with_disturbance(G: control.StateSpace) -> control.StateSpace:
     G = control.ss(G)
     B = np.asarray(G.B, float)
     D = np.asarray(G.D, float)
-    dt = G.dt if G.isdtime(strict=True) else 0
+    dt = timebase(G)
     return control.ss(G.A, np.hstack([B, B]), G.C, np.hstack([D, D]), dt)
 
 
@@ -156,15 +161,13 @@ def position_plant(axis: AxisParameters, Cv: control.LTI, *, Ts: float | None = 
     # inner loop: u = Cv (omega_ref - omega_m): measured output is row 2
     Gi = _plant_with_disturbance(Gp)
     order = [2, 0, 1, 3]
-    Gi = control.ss(
-        Gi.A, Gi.B, np.asarray(Gi.C)[order], np.asarray(Gi.D)[order], Gi.dt if Gi.isdtime(strict=True) else 0
-    )
+    Gi = control.ss(Gi.A, Gi.B, np.asarray(Gi.C)[order], np.asarray(Gi.D)[order], timebase(Gi))
     inner = close_loop(
         Gi, control.ss(Cv), ("motor_velocity", "motor_position", "link_position", "link_velocity")
     )
     S = inner.sys
     order = [1, 2, 0, 3, 4]  # theta_m, theta_l, omega_m, omega_l, i
-    return control.ss(S.A, S.B, np.asarray(S.C)[order], np.asarray(S.D)[order], S.dt if S.isdtime(strict=True) else 0)
+    return control.ss(S.A, S.B, np.asarray(S.C)[order], np.asarray(S.D)[order], timebase(S))
 
 
 def position_loop(

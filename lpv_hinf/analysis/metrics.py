@@ -23,7 +23,7 @@ import control
 import numpy as np
 import scipy.signal as sig
 
-from .loops import ClosedLoop
+from .loops import ClosedLoop, timebase
 from .norms import hinf_norm, is_stable
 
 __all__ = [
@@ -175,7 +175,7 @@ def _sens(L: control.StateSpace) -> tuple[control.StateSpace, control.StateSpace
     As = A - k * B @ C
     Bs = k * B
     Cs = -k * C
-    dt = L.dt if L.isdtime(strict=True) else 0
+    dt = timebase(L)
     S = control.ss(As, Bs, Cs, [[k]], dt)
     T = control.ss(As, Bs, -Cs, [[1.0 - k]], dt)
     return S, T
@@ -242,7 +242,7 @@ def disk_margin(L: control.StateSpace) -> float:
     """
     S, _ = _sens(control.ss(L))
     A, B, C, D = S.A, S.B, S.C, S.D
-    n = hinf_norm(control.ss(A, B, 2 * np.asarray(C), 2 * np.asarray(D) - 1.0, S.dt if S.isdtime(strict=True) else 0))[0]
+    n = hinf_norm(control.ss(A, B, 2 * np.asarray(C), 2 * np.asarray(D) - 1.0, timebase(S)))[0]
     return 2.0 / n if n > 0 else math.inf
 
 
