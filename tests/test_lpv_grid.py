@@ -45,7 +45,11 @@ REF_DIR = pathlib.Path("/work/shared/reference/external")
 PENI_SEILER = REF_DIR / "lpvtools_grid_analysis_peni_seiler.json"
 WU96 = REF_DIR / "lpvtools_grid_synthesis_wu96.json"
 
-pytestmark = pytest.mark.filterwarnings("ignore::UserWarning", "ignore::scipy.linalg.LinAlgWarning")
+pytestmark = pytest.mark.filterwarnings(
+    "ignore::UserWarning",  # cvxpy: "Solution may be inaccurate" (every result is re-checked)
+    "ignore::scipy.linalg.LinAlgWarning",
+    "ignore::FutureWarning",  # control.augw uses the deprecated connect()
+)
 
 
 def _load(path: pathlib.Path) -> dict | None:
@@ -134,6 +138,26 @@ def test_rate_unbounded_bound_is_above_every_frozen_norm():
     # A rate-bounded parameter-dependent X can only lower the bound.
     slow = lpv_norm(sys, {"k": (-0.1, 0.1)}, polynomial_basis("k", 1))
     assert max(frozen) * (1 - 1e-6) <= slow.gamma <= res.gamma * (1 + 1e-6)
+
+
+def test_two_parameter_grid_uses_every_rate_vertex():
+    def fun(k, c):
+        A = np.array([[-1.0, k], [-k, -1.0]])
+        return A, np.array([[1.0], [0.0]]), np.array([[1.0, c]]), np.zeros((1, 1))
+
+    sys = GriddedLPV.from_function({"k": [0.0, 1.0, 2.0], "c": [-0.5, 0.5]}, fun)
+    assert sys.grid_shape == (3, 2) and sys.parameter_names == ("k", "c")
+    basis = [
+        BasisFunction(1.0),
+        BasisFunction(lambda k: k, {"k": 1.0}),
+        BasisFunction(lambda c: c, {"c": 1.0}),
+    ]
+    res = lpv_norm(sys, {"k": (-0.5, 0.5), "c": (-1.0, 1.0)}, basis)
+    assert res.rate_vertices.shape == (4, 2)
+    assert res.X.shape == (3, 2, 2, 2)
+    assert res.max_frozen_norm * (1 - 1e-8) <= res.gamma <= lpv_norm(sys).gamma * (1 + 1e-6)
+    idx = (2, 1)
+    assert _ab13dd(*(M[idx] for M in (sys.A, sys.B, sys.C, sys.D))) == pytest.approx(res.frozen_norms[idx])
 
 
 def test_single_grid_point_equals_lti_hinf_norm():

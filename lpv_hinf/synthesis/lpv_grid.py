@@ -574,8 +574,9 @@ def _solve(problem: cp.Problem, solver: str, options: dict[str, Any]) -> float:
     t0 = time.perf_counter()
     try:
         problem.solve(solver=solver, **options)
-    except cp.error.SolverError as exc:
-        raise SolverError(f"{solver} failed: {exc}") from None
+    except (cp.error.SolverError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        # (CVXOPT can raise ZeroDivisionError from inside its iterations.)
+        raise SolverError(f"{solver} failed: {type(exc).__name__}: {exc}") from None
     return time.perf_counter() - t0
 
 
@@ -767,7 +768,7 @@ def lpv_norm(
     *,
     solver: str = "CLARABEL",
     solver_options: Mapping[str, Any] | None = None,
-    scale: bool = True,
+    scale: bool | np.ndarray = True,
     eps: float = 1e-9,
     bound: float | None = None,
 ) -> LpvNormResult:
@@ -796,8 +797,12 @@ def lpv_norm(
         cvxpy SDP solver (``"CLARABEL"``, ``"SCS"``, ``"CVXOPT"``, ``"MOSEK"``).
     solver_options : dict, optional
         Extra keyword arguments for the solver.
-    scale : bool
-        Constant diagonal state scaling (TB01ID on the grid envelope) first.
+    scale : bool or array_like
+        ``True``: constant diagonal state scaling (TB01ID on the grid
+        envelope), frequency scaling ``s = w0 s~`` (rates ``nu / w0``) and gain
+        normalisation by the largest frozen-point norm, none of which changes
+        the bound; a positive vector: that diagonal state scaling
+        ``x = diag(d) x~`` (with the other two); ``False``: none.
     eps : float
         Margin of the strict inequalities (scaled coordinates).
     bound : float, optional
@@ -818,7 +823,9 @@ def lpv_norm(
 
     References
     ----------
-    F. Wu et al., Int. J. Robust Nonlinear Control 6 (1996) 983-998, Theorem 3.1.
+    F. Wu, X. H. Yang, A. Packard, G. Becker, Int. J. Robust Nonlinear Control
+    6 (1996) 983-998 (the parameter-dependent bounded-real lemma); LPVTools
+    ``lpvnorm`` (Hjartarson, Seiler & Packard 2015).
 
     Examples
     --------
@@ -980,12 +987,11 @@ class LpvSynResult:
     gamma_opt : float
         The smallest level the LMIs were found feasible for (solver value).
     gamma_certified : float
-        The level at which the closed-loop rate-bounded LMI holds for the
-        returned controller and the closed-loop Lyapunov matrix built from
-        ``X, Y``, re-checked by eigenvalues at every grid point and rate
-        vertex (equal to ``gamma`` up to solver round-off for a
-        well-conditioned reconstruction; large or ``inf`` near the optimum,
-        ``backoff = 0``, where that Lyapunov matrix is nearly singular).
+        The smallest level at which the closed-loop rate-bounded bounded-real
+        LMI holds for the returned rate-dependent controller and the
+        closed-loop Lyapunov matrix built from ``X, Y``, re-checked by
+        eigenvalues at every grid point and rate vertex (``<= gamma`` up to
+        solver round-off; ``nan`` when ``verify=False``).
     Ak, Bk, Ck, Dk : ndarray
         The rate-independent controller (the controller at ``nu = 0``).
     Ak_rate : ndarray
@@ -993,7 +999,8 @@ class LpvSynResult:
         (zero for parameters without a rate term).
     frozen_norms : ndarray
         ``grid_shape``: AB13DD H-infinity norm of ``lft(P(rho), K(rho))`` at
-        each grid point (frozen parameter, ``nu = 0``).
+        each grid point (frozen parameter, ``nu = 0``, controller ``Ak, Bk,
+        Ck, Dk``).
     max_frozen_norm : float
         ``frozen_norms.max()`` (``<= gamma``).
     X_blocks, Y_blocks : list of ndarray
@@ -1010,11 +1017,15 @@ class LpvSynResult:
     timings : dict
         Wall time per phase [s].
     info : dict
-        Diagnostics: certified levels (``gamma_opt_certified``: the projected
-        LMIs re-checked by eigenvalues at the returned ``X, Y``;
-        ``lpv_gamma_certified``: the closed-loop rate-bounded LMI of the
-        rate-dependent controller re-checked on the grid), back-off margin,
-        scalings, largest controller pole, ...
+        Diagnostics: ``gamma_opt_certified`` (the level the first-stage
+        ``X, Y`` satisfy, by eigenvalues; above ``gamma_opt`` when the solver
+        stopped at an inaccurate iterate), ``gamma_xy_certified`` (the same
+        for the back-off ``X, Y``), ``reconstruction_level``, ``margin`` (of the
+        back-off stage), ``scaling`` (``d``, ``du``, ``dy``, ``w0``), ``N`` (the
+        constant factor of ``M N' = I - X Y``, original coordinates: with
+        ``X(rho), Y(rho)`` it defines the closed-loop Lyapunov matrix),
+        ``stage1_status``, ``stage2_status``, ``max_controller_pole``,
+        ``cond_coupling``.
     """
 
     gamma: float
@@ -1473,7 +1484,7 @@ def lpv_synthesis(
     solver: str = "CLARABEL",
     backoff: float = 0.02,
     solver_options: Mapping[str, Any] | None = None,
-    scale: bool = True,
+    scale: bool | np.ndarray = True,
     bound: float | None = 1e6,
     eps: float = 1e-8,
     verify: bool = True,
@@ -1507,19 +1518,28 @@ def lpv_synthesis(
     backoff : float
         Relative back-off: the controller is built at
         ``gamma = (1 + backoff) * gamma_opt``.  ``0.02`` reproduces LPVTools'
-        ``BackOffFactor = 1.02`` of the Wu et al. example (LPVTools' default is
-        larger); ``0`` reconstructs at the optimum (ill-conditioned).
+        ``BackOffFactor = 1.02`` of the Wu et al. example (lpvsyn's help text
+        describes 15 %); ``0`` reconstructs at the optimum (ill-conditioned,
+        may fail with a :class:`SynthesisError`).
     solver_options : dict, optional
         Extra solver keyword arguments.
-    scale : bool
-        Constant diagonal state scaling and unit scaling of ``u, y``.
+    scale : bool or array_like
+        ``True``: the constant scalings of the module docstring (channel
+        normalisation, TB01ID diagonal state scaling, frequency scaling);
+        a positive vector: that diagonal state scaling ``x = diag(d) x~``
+        (with the channel and frequency scalings); ``False``: none.
     bound : float or None
-        Upper bound on the eigenvalues of ``X`` and ``Y`` (scaled coordinates).
+        Upper bound on the eigenvalues of ``X`` and ``Y`` (scaled coordinates;
+        ``1e6`` leaves the optimum of the Wu et al. example unchanged to
+        ``1e-5`` while keeping the solver's iterates bounded).
     eps : float
         Margin of the strict LMIs in the minimization (scaled coordinates).
     verify : bool
-        Re-check every frozen closed loop with AB13DD (and raise if a norm
-        exceeds ``gamma``) and certify the closed-loop rate-bounded LMI.
+        Re-check every frozen closed loop with AB13DD (and raise if one is
+        unstable or its norm exceeds ``gamma`` -- when the rate box contains
+        ``nu = 0``; otherwise the frozen controller is not covered by the LMIs
+        and the norms are only reported) and certify the closed-loop
+        rate-bounded LMI of the rate-dependent controller.
 
     Returns
     -------
@@ -1693,6 +1713,8 @@ def lpv_synthesis(
     # -- independent checks ----------------------------------------------------
     t0 = time.perf_counter()
     frozen = np.full(N, math.nan)
+    # nu = 0 (the frozen controller) is covered by the vertex LMIs iff it lies in the rate box.
+    zero_rate_covered = all(rates[i, 0] <= 0.0 <= rates[i, 1] for i in used)
     if verify:
         for j in range(N):
             Acl, Bcl, Ccl, Dcl = _closed_loop(
@@ -1700,12 +1722,12 @@ def lpv_synthesis(
                 Mfull["D11"][j], Mfull["D12"][j], Mfull["D21"][j], D22[j], Ak[j], Bk[j], Ck[j], Dk[j],
             )
             frozen[j] = _hinf(Acl, Bcl, Ccl, Dcl)
-            if not math.isfinite(frozen[j]):
+            if not math.isfinite(frozen[j]) and zero_rate_covered:
                 raise SynthesisError(
                     f"the reconstructed controller does not stabilise the frozen plant at grid point "
                     f"{tuple(int(i) for i in np.unravel_index(j, gshape))}; try a larger backoff"
                 )
-        if float(np.max(frozen)) > level * (1.0 + 1e-6):
+        if float(np.max(frozen)) > level * (1.0 + 1e-6) and zero_rate_covered:
             raise SynthesisError(
                 f"frozen-point closed-loop norm {np.max(frozen):.6g} exceeds the LPV level {level:.6g}; "
                 "try a larger backoff"
