@@ -17,7 +17,17 @@ from lpv_hinf.model.fit import fit_axis_frd, fit_axis_tf, paper_axis_fit
 
 # The paper's eq. 12 and eq. 14 and its torque constant, as in the shared reference file
 # /work/shared/reference/paper_case.json (compared with it below when it is present).
-REFERENCE = Path(__file__).resolve().parents[2] / "shared" / "reference" / "paper_case.json"
+REFERENCE = next(
+    (
+        p
+        for p in (
+            Path(__file__).resolve().parent / "data" / "paper_case.json",
+            Path(__file__).resolve().parents[2] / "shared" / "reference" / "paper_case.json",
+        )
+        if p.exists()
+    ),
+    Path(__file__).resolve().parent / "data" / "paper_case.json",
+)
 PAPER_CASE = {
     "actuator_gain_Kt_Nm_per_A": 1.053589,
     "motor_plant_eq12": {

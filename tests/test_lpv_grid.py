@@ -41,7 +41,12 @@ from lpv_hinf.synthesis.lpv_grid import (  # noqa: E402
     trigonometric_basis,
 )
 
-REF_DIR = pathlib.Path("/work/shared/reference/external")
+# copies of the published cases are kept in tests/data/external (originals: shared/reference/external)
+_HERE = pathlib.Path(__file__).resolve().parent
+REF_DIR = next(
+    (d for d in (_HERE / "data" / "external", _HERE.parents[1] / "shared" / "reference" / "external") if d.exists()),
+    _HERE / "data" / "external",
+)
 PENI_SEILER = REF_DIR / "lpvtools_grid_analysis_peni_seiler.json"
 WU96 = REF_DIR / "lpvtools_grid_synthesis_wu96.json"
 
