@@ -1,0 +1,600 @@
+"""Text summary, JSON, figures and a self-contained HTML page of a verification run.
+
+:func:`summary_text` is what ``lpv-hinf verify`` prints; :func:`write_report` writes
+the ``--report DIR``:
+
+* ``verify.json`` - every number per point (grid, mesh, box, delay, moving
+  parameter, baseline), the check summary and the failed checks;
+* ``moving.npz`` - the time series of the moving-parameter simulations;
+* ``heat_<metric>.png`` - heatmaps over the grid, H-infinity schedule and PI
+  baseline side by side; ``mesh_disk_margin.png`` over the refined mesh;
+* ``worst_bode.png``, ``worst_steps.png`` - the loops at the worst point;
+* ``moving_<case>.png`` - motor and link positions, twist, current and the
+  inertia trajectory of each moving-parameter simulation;
+* ``report.html`` - one page with all figures embedded (base64 data URIs), the
+  summary and the table of failed checks;
+* ``verified_table.h5`` - a copy of the table with ``/verification`` filled in.
+
+Figures use matplotlib's non-interactive Agg backend.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from ..errors import LpvHinfError  # noqa: E402
+from .metrics import _sens, freqresp, simulate  # noqa: E402
+from .verify import VerifyResult, loops_at  # noqa: E402
+
+__all__ = [
+    "HEATMAPS",
+    "summary_text",
+    "grid_array",
+    "plot_heatmap",
+    "plot_mesh",
+    "plot_worst",
+    "moving_figure",
+    "plot_moving",
+    "html_page",
+    "write_report",
+]
+
+#: Heatmaps over the grid: (file stem, title, loop, field in the metrics record).
+HEATMAPS = (
+    ("disk_margin", "disk margin (velocity loop)", "velocity", "disk_margin"),
+    ("disk_margin_position", "disk margin (position loop)", "position", "disk_margin"),
+    ("sensitivity_peak", "||S||inf (velocity loop)", "velocity", "sensitivity_peak"),
+    ("zeta_min", "zeta_min (all closed-loop poles)", "velocity", "zeta_min"),
+    ("link_settling", "link 2 % settling x f_ar (velocity loop)", "velocity", "link_settling_far"),
+    ("load_iae", "load IAE over 2 s [rad] (velocity loop)", "velocity", "load_iae"),
+)
+
+
+def _f(x: Any) -> float:
+    if x is None:
+        return math.nan
+    if isinstance(x, str):
+        return math.inf if x == "inf" else (-math.inf if x == "-inf" else math.nan)
+    return float(x)
+
+
+def _g(x: Any) -> str:
+    v = _f(x)
+    if math.isnan(v):
+        return "n/a"
+    if math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    return f"{v:.4g}"
+
+
+def _g6(x: Any) -> str:
+    v = _f(x)
+    return _g(x) if not math.isfinite(v) else f"{v:.7g}"
+
+
+# ---------------------------------------------------------------------------
+# text
+# ---------------------------------------------------------------------------
+
+
+def summary_text(result: VerifyResult, *, max_failures: int = 30) -> str:
+    """The summary printed by ``lpv-hinf verify``: one row per check, then the failures."""
+    t = result.table
+    shape = " x ".join(str(np.asarray(t.axes[n]).size) for n in t.parameter_names)
+    lines = [
+        f"verify {result.table_path}: {t.method} table, {shape} grid over {', '.join(t.parameter_names)}, "
+        f"Ts = {t.sample_time:g} s, refine {result.refine}{' (quick)' if result.quick else ''}, "
+        f"config: {result.config.source}",
+        "",
+    ]
+    rows = result.check_summary()
+    w = max([len(r["name"]) for r in rows] + [5])
+    lines.append(f"{'check':<{w}}  {'points':>6}  {'failed':>6}  {'worst':>10}  {'limit':>12}  worst at")
+    for r in rows:
+        rel = "< 1" if r["relation"] == "stable" else f"{r['relation']} {_g(r['limit'])}"
+        tag = " (info)" if r["informational"] else ""
+        worst = _g(r["worst_value"]) if r["relation"] != "stable" else _g6(r["worst_value"])
+        lines.append(
+            f"{r['name']:<{w}}  {r['evaluated']:>6}  {r['failed']:>6}  {worst:>10}  "
+            f"{rel:>12}  {r['worst_label']}{tag}"
+        )
+    mv = result.moving.get("cases", {})
+    if mv:
+        lines.append("")
+        lines.append(
+            "moving parameter:  case      growth  link err max [rad]  settled [rad]  twist peak [rad]  "
+            "current peak [A]"
+        )
+        for name, c in mv.items():
+            m = c["metrics"]
+            lines.append(
+                f"                   {name:<8} {_g(m.get('growth')):>7}  {_g(m.get('link_error_max')):>18}  "
+                f"{_g(m.get('link_error_settled')):>13}  {_g(m.get('twist_peak')):>16}  "
+                f"{_g(m.get('current_peak')):>16}"
+            )
+    if result.comparison:
+        lines.append("")
+        lines.append("H-infinity schedule vs PI baseline (grid points where each is better):")
+        for label, c in result.comparison.items():
+            lines.append(f"  {label:<28} H-inf {len(c['hinf_better']):>3}   PI {len(c['pi_better']):>3}")
+    for n in result.notes:
+        lines.append(f"note: {n}")
+    lines.append("")
+    failed = result.failed
+    if failed:
+        lines.append(f"FAILED: {len(failed)} check(s) at {len({_where(c) for c in failed})} place(s)")
+        for c in failed[:max_failures]:
+            lines.append(f"  FAIL {c.describe()}")
+        if len(failed) > max_failures:
+            lines.append(f"  ... and {len(failed) - max_failures} more (see the report's verify.json)")
+    else:
+        lines.append("PASSED: every check passes")
+    return "\n".join(lines)
+
+
+def _where(c: Any) -> str:
+    return c.where()
+
+
+# ---------------------------------------------------------------------------
+# figures
+# ---------------------------------------------------------------------------
+
+
+def grid_array(result: VerifyResult, loop: str, field: str, *, source: str = "hinf") -> np.ndarray:
+    """A metric over the grid (NaN where missing); ``source`` = ``"hinf"`` or ``"pi"``."""
+    t = result.table
+    shape = tuple(np.asarray(t.axes[n]).size for n in t.parameter_names)
+    out = np.full(shape, np.nan)
+    for rec in result.grid:
+        m = rec.get("metrics") if source == "hinf" else rec.get("baseline", {}).get("metrics")
+        if not m:
+            continue
+        out[tuple(rec["point"]["index"])] = _f(m[loop].get(field))
+    return out
+
+
+def _as_2d(arr: np.ndarray, names: Sequence[str], axes: Mapping[str, np.ndarray]):
+    """A 2-D slice for display: axis 0 vertical, axis 1 horizontal; 1-D grids get one row."""
+    if arr.ndim == 1:
+        return arr[None, :], [f"{names[0]}"], [np.asarray(axes[names[0]])], None
+    if arr.ndim > 2:
+        sl = tuple(slice(None) if k < 2 else arr.shape[k] // 2 for k in range(arr.ndim))
+        fixed = ", ".join(
+            f"{names[k]}={np.asarray(axes[names[k]])[arr.shape[k] // 2]:.4g}" for k in range(2, arr.ndim)
+        )
+        arr = arr[sl]
+    else:
+        fixed = None
+    return arr, list(names[:2]), [np.asarray(axes[names[0]]), np.asarray(axes[names[1]])], fixed
+
+
+def _heat(
+    ax: Any,
+    arr: np.ndarray,
+    names: Sequence[str],
+    axes: Mapping[str, np.ndarray],
+    vmin: float,
+    vmax: float,
+    title: str,
+) -> Any:
+    a2, labels, vals, fixed = _as_2d(arr, names, axes)
+    disp = np.where(np.isfinite(a2), a2, np.nan)
+    im = ax.imshow(disp, origin="lower", aspect="auto", vmin=vmin, vmax=vmax, cmap="viridis")
+    if len(vals) == 1:
+        ax.set_xticks(range(len(vals[0])), [f"{v:.4g}" for v in vals[0]], rotation=45, fontsize=7)
+        ax.set_yticks([])
+        ax.set_xlabel(labels[0])
+    else:
+        ax.set_yticks(range(len(vals[0])), [f"{v:.4g}" for v in vals[0]], fontsize=7)
+        ax.set_xticks(range(len(vals[1])), [f"{v:.4g}" for v in vals[1]], rotation=45, fontsize=7)
+        ax.set_ylabel(labels[0])
+        ax.set_xlabel(labels[1])
+    if a2.size <= 120:
+        for (i, j), v in np.ndenumerate(a2):
+            ax.text(j, i, _g(v), ha="center", va="center", fontsize=6, color="w")
+    ax.set_title(title + (f"\n({fixed})" if fixed else ""), fontsize=9)
+    return im
+
+
+def plot_heatmap(result: VerifyResult, stem: str, title: str, loop: str, field: str, path: Path) -> Path:
+    """One metric over the grid, H-infinity schedule and PI baseline side by side."""
+    t = result.table
+    names = list(t.parameter_names)
+    h = grid_array(result, loop, field)
+    p = grid_array(result, loop, field, source="pi")
+    both = np.concatenate([h[np.isfinite(h)], p[np.isfinite(p)]])
+    vmin, vmax = (float(both.min()), float(both.max())) if both.size else (0.0, 1.0)
+    if vmin == vmax:
+        vmin, vmax = vmin - 0.5, vmax + 0.5
+    fig, axs = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
+    im = _heat(axs[0], h, names, t.axes, vmin, vmax, f"H-inf schedule: {title}")
+    if np.any(np.isfinite(p)):
+        _heat(axs[1], p, names, t.axes, vmin, vmax, f"PI baseline: {title}")
+    else:
+        axs[1].text(0.5, 0.5, "PI baseline not run", ha="center", va="center")
+        axs[1].set_axis_off()
+    fig.colorbar(im, ax=list(axs), shrink=0.9)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_gamma(result: VerifyResult, path: Path) -> Path | None:
+    """gamma and the re-computed ||T_wz||inf / gamma of both loops over the grid."""
+    t = result.table
+    shape = tuple(np.asarray(t.axes[n]).size for n in t.parameter_names)
+    g = {lp: np.full(shape, np.nan) for lp in ("velocity", "position")}
+    r = {lp: np.full(shape, np.nan) for lp in ("velocity", "position")}
+    for rec in result.grid:
+        if "gamma" not in rec:
+            continue
+        for lp in g:
+            g[lp][tuple(rec["point"]["index"])] = _f(rec["gamma"][lp]["gamma"])
+            r[lp][tuple(rec["point"]["index"])] = _f(rec["gamma"][lp]["ratio"])
+    if not np.any(np.isfinite(g["velocity"])):
+        return None
+    names = list(t.parameter_names)
+    fig, axs = plt.subplots(1, 4, figsize=(18, 4), constrained_layout=True)
+    for k, lp in enumerate(g):
+        a = g[lp]
+        im = _heat(axs[2 * k], a, names, t.axes, np.nanmin(a), np.nanmax(a) + 1e-12, f"gamma ({lp})")
+        fig.colorbar(im, ax=axs[2 * k])
+        b = r[lp]
+        im = _heat(
+            axs[2 * k + 1],
+            b,
+            names,
+            t.axes,
+            np.nanmin(b),
+            np.nanmax(b) + 1e-12,
+            f"||T_wz||inf / gamma ({lp})",
+        )
+        fig.colorbar(im, ax=axs[2 * k + 1])
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_mesh(
+    result: VerifyResult, path: Path, *, loop: str = "velocity", field: str = "disk_margin"
+) -> Path:
+    """A metric over the refined mesh, grid points included (circled)."""
+    from .verify import refined_axes
+
+    t = result.table
+    names = list(t.parameter_names)
+    ref = refined_axes(t, result.refine)
+    shape = tuple(ref[n].size for n in names)
+    arr = np.full(shape, np.nan)
+    for rec in result.mesh:
+        if rec.get("metrics"):
+            arr[tuple(rec["point"]["index"])] = _f(rec["metrics"][loop].get(field))
+    for rec in result.grid:
+        if rec.get("metrics"):
+            idx = tuple(
+                i * (result.refine if np.asarray(t.axes[n]).size > 1 else 1)
+                for i, n in zip(rec["point"]["index"], names)
+            )
+            arr[idx] = _f(rec["metrics"][loop].get(field))
+    fin = arr[np.isfinite(arr)]
+    vmin, vmax = (float(fin.min()), float(fin.max()) + 1e-12) if fin.size else (0.0, 1.0)
+    fig, ax = plt.subplots(figsize=(7, 5), constrained_layout=True)
+    im = _heat(ax, arr, names, ref, vmin, vmax, f"{field} ({loop} loop) over the refined mesh")
+    a2, *_ = _as_2d(arr, names, ref)
+    if arr.ndim >= 2:
+        for i in range(0, a2.shape[0], result.refine if np.asarray(t.axes[names[0]]).size > 1 else 1):
+            for j in range(0, a2.shape[1], result.refine if np.asarray(t.axes[names[1]]).size > 1 else 1):
+                ax.plot(j, i, "o", mfc="none", mec="r", ms=10)
+    fig.colorbar(im, ax=ax)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_worst(result: VerifyResult, bode_path: Path, step_path: Path) -> tuple[Path, Path] | None:
+    """Bode plots (L, S, T of both loops) and step responses at the worst point."""
+    w = result.worst
+    if not w:
+        return None
+    try:
+        lp = loops_at(result, w["point"])
+    except LpvHinfError as exc:  # e.g. the point's cell needs a failed grid point
+        result.notes.append(f"no figures of the worst point: {exc}")
+        return None
+    label = w["label"]
+    fig, axs = plt.subplots(2, 2, figsize=(12, 7), constrained_layout=True, sharex="col")
+    for k, loop in enumerate(("velocity", "position")):
+        L = lp[loop].L
+        S, T = _sens(L)
+        Ts = float(L.dt)
+        wv = np.logspace(-2, math.log10(0.999 * math.pi / Ts), 2000)
+        for name, sys, st in (("L", L, "k"), ("S", S, "b"), ("T", T, "r")):
+            try:
+                h = freqresp(sys, wv).reshape(-1)
+            except (ValueError, np.linalg.LinAlgError):
+                continue
+            axs[0, k].loglog(wv, np.abs(h), st, label=f"|{name}|")
+            if name == "L":
+                axs[1, k].semilogx(wv, np.degrees(np.unwrap(np.angle(h))), st, label="arg L")
+        axs[0, k].axhline(1.0, color="0.6", lw=0.8)
+        axs[0, k].set_title(f"{loop} loop")
+        axs[0, k].legend(fontsize=8)
+        axs[1, k].set_xlabel("frequency [rad/s]")
+        axs[1, k].set_ylabel("phase [deg]")
+        for a in axs[:, k]:
+            a.grid(True, which="both", alpha=0.3)
+    fig.suptitle(f"worst point: {label} ({w['check']})", fontsize=10)
+    fig.savefig(bode_path, dpi=100)
+    plt.close(fig)
+
+    fig, axs = plt.subplots(1, 3, figsize=(15, 4), constrained_layout=True)
+    cases = (
+        ("velocity step", lp["velocity"], 0, ("motor_velocity", "link_velocity"), 1.0),
+        ("velocity loop: load step (1 A)", lp["velocity"], 1, ("motor_velocity", "link_velocity"), 2.0),
+        ("position step", lp["position"], 0, ("motor_position", "link_position"), 3.0),
+    )
+    for ax, (title, loop, inp, outs, tend) in zip(axs, cases):
+        stable = bool(np.max(np.abs(np.linalg.eigvals(np.asarray(loop.sys.A))), initial=0.0) < 1.0)
+        if not stable:
+            ax.text(0.5, 0.5, "closed loop unstable", ha="center", va="center", transform=ax.transAxes)
+            ax.set_title(title)
+            continue
+        tt, y = simulate(loop.sys, inp, tend)
+        ax.plot(tt, y[loop.index(outs[0])], label="motor")
+        ax.plot(tt, y[loop.index(outs[1])], "--", label="link")
+        if inp == 0:
+            ax.axhspan(0.98, 1.02, color="0.9", zorder=0)
+        ax.set_title(title)
+        ax.set_xlabel("time [s]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"worst point: {label}", fontsize=10)
+    fig.savefig(step_path, dpi=100)
+    plt.close(fig)
+    return Path(bode_path), Path(step_path)
+
+
+def moving_figure(case: str, data: Mapping[str, Any]) -> Any:
+    """The figure of one moving-parameter simulation (returned, not saved).
+
+    Rows: reference, motor and link positions; twist velocity; link tracking
+    error and twist; link inertia and current.
+    """
+    s = data["series"]
+    t = s["t"]
+    fig, axs = plt.subplots(4, 1, figsize=(11, 10), sharex=True, constrained_layout=True)
+    axs[0].plot(t, s["reference"], color="0.5", lw=1.0, label="reference")
+    axs[0].plot(t, s["motor_position"], label="motor")
+    axs[0].plot(t, s["link_position"], "--", label="link (Kr theta_l)")
+    axs[0].set_ylabel("position [rad]")
+    axs[0].legend(fontsize=8, loc="upper right")
+    axs[1].plot(t, s["twist_velocity"], label="twist velocity omega_m - Kr omega_l")
+    axs[1].set_ylabel("[rad/s]")
+    axs[1].legend(fontsize=8, loc="upper right")
+    axs[2].plot(t, s["link_position"] - s["reference"], label="link tracking error Kr theta_l - ref")
+    axs[2].plot(t, s["twist"], label="twist Kr delta")
+    axs[2].set_ylabel("[rad]")
+    axs[2].legend(fontsize=8, loc="upper right")
+    axs[3].plot(t, s["link_inertia"], "k", label="link inertia")
+    axs[3].set_ylabel("link inertia [kg m^2]")
+    axs[3].set_xlabel("time [s]")
+    ax2 = axs[3].twinx()
+    ax2.plot(t, s["current"], color="tab:red", lw=0.6, alpha=0.6, label="current")
+    ax2.set_ylabel("current [A]", color="tab:red")
+    for a in axs:
+        a.grid(True, alpha=0.3)
+    m = data["metrics"]
+    fig.suptitle(
+        f"moving parameter ({case}): growth {_g(m['growth'])}, settled link error "
+        f"{_g(m.get('link_error_settled'))} rad, twist peak {_g(m['twist_peak'])} rad (motor-side angles)",
+        fontsize=10,
+    )
+    return fig
+
+
+def plot_moving(case: str, data: Mapping[str, Any], path: Path) -> Path:
+    """Save :func:`moving_figure` as PNG."""
+    fig = moving_figure(case, data)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return Path(path)
+
+
+# ---------------------------------------------------------------------------
+# HTML
+# ---------------------------------------------------------------------------
+
+
+def _img(path: Path) -> str:
+    data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
+    return (
+        f'<figure><img src="data:image/png;base64,{data}" alt="{html.escape(Path(path).name)}"/>'
+        f"<figcaption>{html.escape(Path(path).name)}</figcaption></figure>"
+    )
+
+
+def html_page(result: VerifyResult, figures: Sequence[Path]) -> str:
+    """One self-contained HTML page: verdict, failed checks, check summary, comparison, figures."""
+    esc = html.escape
+    verdict = "PASSED" if result.passed else f"FAILED ({len(result.failed)} checks)"
+    color = "#1a7f37" if result.passed else "#cf222e"
+    parts = [
+        "<!DOCTYPE html><html><head><meta charset='utf-8'><title>lpv-hinf verify</title>",
+        "<style>body{font-family:sans-serif;margin:2em;max-width:1400px}"
+        "table{border-collapse:collapse;font-size:13px}td,th{border:1px solid #ccc;padding:3px 6px}"
+        "th{background:#f3f3f3}img{max-width:100%}figure{margin:1em 0}.fail{color:#cf222e}"
+        "</style></head><body>",
+        f"<h1>Verification of {esc(result.table_path)}</h1>",
+        f"<p style='font-size:20px;color:{color}'><b>{verdict}</b></p>",
+        f"<pre>{esc(summary_text(result, max_failures=0))}</pre>",
+        "<h2>Failed checks</h2>",
+    ]
+    failed = result.failed
+    if failed:
+        parts.append("<table><tr><th>check</th><th>point</th><th>value</th><th>limit</th><th>note</th></tr>")
+        for c in failed:
+            lim = "< 1" if c.relation == "stable" else f"{c.relation} {_g(c.limit)}"
+            where = c.where()
+            parts.append(
+                f"<tr class='fail'><td>{esc(c.name)}</td><td>{esc(where)}</td><td>{_g(c.value)}</td>"
+                f"<td>{esc(lim)}</td><td>{esc(c.note)}</td></tr>"
+            )
+        parts.append("</table>")
+    else:
+        parts.append("<p>none</p>")
+    info = [c for c in result.checks if c.informational and not c.passed]
+    if info:
+        parts.append(f"<h2>PI baseline and other informational checks that do not pass ({len(info)})</h2>")
+        parts.append("<table><tr><th>check</th><th>point</th><th>value</th><th>limit</th></tr>")
+        for c in info[:300]:
+            lim = "< 1" if c.relation == "stable" else f"{c.relation} {_g(c.limit)}"
+            where = c.where()
+            parts.append(
+                f"<tr><td>{esc(c.name)}</td><td>{esc(where)}</td><td>{_g(c.value)}</td><td>{esc(lim)}</td></tr>"
+            )
+        parts.append("</table>")
+    if result.comparison:
+        parts.append(
+            "<h2>H-infinity schedule vs PI baseline</h2><table><tr><th>metric</th><th>better</th>"
+            "<th>points where H-inf is better</th><th>points where PI is better</th></tr>"
+        )
+        for label, c in result.comparison.items():
+
+            def pts(rows: list[dict[str, Any]]) -> str:
+                return (
+                    ", ".join(f"{tuple(r['index'])}: {_g(r['hinf'])} vs {_g(r['pi'])}" for r in rows) or "-"
+                )
+
+            parts.append(
+                f"<tr><td>{esc(label)}</td><td>{c['better']}</td><td>{esc(pts(c['hinf_better']))}</td>"
+                f"<td>{esc(pts(c['pi_better']))}</td></tr>"
+            )
+        parts.append("</table>")
+    parts.append("<h2>Figures</h2>")
+    for p in figures:
+        parts.append(_img(p))
+    parts.append("</body></html>")
+    return "\n".join(parts)
+
+
+# ---------------------------------------------------------------------------
+# the report directory
+# ---------------------------------------------------------------------------
+
+
+def _verification_arrays(result: VerifyResult) -> dict[str, np.ndarray]:
+    """Grid-shaped results for ``/verification`` of the verified table copy."""
+    out: dict[str, np.ndarray] = {}
+    for loop in ("velocity", "position"):
+        for f in (
+            "stable",
+            "disk_margin",
+            "sensitivity_peak",
+            "complementary_peak",
+            "zeta_min",
+            "gain_margin",
+            "phase_margin",
+            "load_iae",
+            "link_settling_far",
+        ):
+            a = grid_array(result, loop, f)
+            out[f"{loop}_{f}"] = a
+    t = result.table
+    shape = tuple(np.asarray(t.axes[n]).size for n in t.parameter_names)
+    for loop in ("velocity", "position"):
+        g = np.full(shape, np.nan)
+        for rec in result.grid:
+            if "gamma" in rec:
+                g[tuple(rec["point"]["index"])] = _f(rec["gamma"][loop]["norm"])
+        out[f"{loop}_closed_loop_norm_recomputed"] = g
+    fails = np.zeros(shape, dtype=np.int64)
+    for c in result.failed:
+        if (
+            c.point is not None
+            and c.point.kind == "grid"
+            and c.name.split("/")[0] in ("grid", "delay", "box")
+        ):
+            fails[tuple(c.point.index)] += 1
+    out["failed_checks"] = fails
+    return out
+
+
+def write_report(result: VerifyResult, directory: str | Path) -> dict[str, Any]:
+    """Write JSON, NPZ, PNG figures, the HTML page and the verified table copy into ``directory``.
+
+    Returns
+    -------
+    dict
+        ``{"json": path, "html": path, "npz": path or None, "table": path or None,
+        "figures": [paths]}``.
+    """
+    from ..implement.table import write_table
+
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    jpath = d / "verify.json"
+    jpath.write_text(json.dumps(result.to_json(), indent=1, allow_nan=False))
+    figures: list[Path] = []
+    for stem, title, loop, field in HEATMAPS:
+        figures.append(plot_heatmap(result, stem, title, loop, field, d / f"heat_{stem}.png"))
+    g = plot_gamma(result, d / "heat_gamma.png")
+    if g is not None:
+        figures.append(g)
+    if result.mesh:
+        figures.append(plot_mesh(result, d / "mesh_disk_margin.png"))
+    w = plot_worst(result, d / "worst_bode.png", d / "worst_steps.png")
+    if w is not None:
+        figures += list(w)
+    npz = None
+    cases = result.moving.get("cases", {})
+    arrays: dict[str, np.ndarray] = {}
+    for name, c in cases.items():
+        if "series" not in c:
+            continue
+        figures.append(plot_moving(name, c, d / f"moving_{name}.png"))
+        for k, v in c["series"].items():
+            arrays[f"{name}/{k}"] = np.asarray(v)
+    if arrays:
+        npz = d / "moving.npz"
+        np.savez_compressed(npz, **arrays)
+    tpath = None
+    try:
+        import dataclasses
+
+        t = result.table
+        ver = dict(t.verification)
+        ver.update(_verification_arrays(result))
+        attrs = dict(t.verification_attrs)
+        attrs.update(
+            {f"threshold_{k}": float(v) for k, v in dataclasses.asdict(result.config.thresholds).items()}
+        )
+        attrs.update(
+            {
+                "passed": bool(result.passed),
+                "refine": int(result.refine),
+                "quick": bool(result.quick),
+                "source": f"lpv-hinf verify ({result.config.source})",
+            }
+        )
+        write_table(
+            d / "verified_table.h5", dataclasses.replace(t, verification=ver, verification_attrs=attrs)
+        )
+        tpath = d / "verified_table.h5"
+    except Exception as exc:  # noqa: BLE001 - the copy is a convenience; the report stands without it
+        result.notes.append(f"verified table copy not written: {exc}")
+    hpath = d / "report.html"
+    hpath.write_text(html_page(result, figures), encoding="utf-8")
+    return {"json": jpath, "html": hpath, "npz": npz, "table": tpath, "figures": figures}

@@ -1,0 +1,1794 @@
+"""Verification of a schedule table read back from disk (``lpv-hinf verify``).
+
+Everything here starts from the HDF5 file: the controllers are the table's discrete
+sections (looked up with the runtime :class:`~lpv_hinf.implement.scheduler.Schedule`),
+the plant is rebuilt from ``/plant``, and the design recipe for the gamma re-check
+comes from the provenance attributes.  No in-memory design object is used.
+
+Checks (docs/verification.md has the details and how to read the report):
+
+1. **Grid points** - at every grid point, both loops of the cascade in discrete
+   time (ZOH plant, the table's controllers): stability, disk / gain / phase
+   margins, ``||S||_inf``, ``||T||_inf``, ``zeta_min``, motor and link step
+   metrics; and ``gamma`` against an independent ``||T_wz||_inf`` of the
+   delivered continuous controller closed around the rebuilt generalized plant.
+2. **Between grid points** - the same loop checks on a mesh refined ``N`` times
+   (``N - 1`` extra points per cell edge, every combination that is not a grid
+   point), with the controllers interpolated by the scheduler and the plant at
+   the mesh point.
+3. **Beyond the grid** - worst case over an uncertainty box around every grid
+   point (corners, random samples, a bounded local search) for stability and
+   disk margin, and one extra sample of computational delay.
+4. **Moving parameter** - time simulations of the discrete cascade run by
+   :class:`~lpv_hinf.implement.scheduler.CascadeRunner` against a two-mass plant
+   whose link inertia moves (the arm's example trajectory, a triangle sweep at the
+   arm's inertia-rate bound and a faster one).
+5. Thresholds from ``lpv_hinf/data/verify_defaults.toml`` (``--config`` overrides).
+6. **PI baseline** - tuned at every grid point and put through the same checks,
+   for comparison only (it never makes verification fail).
+
+The entry point of the command line is :func:`run_verify`; :func:`verify_table`
+returns a :class:`VerifyResult` for programmatic use, and
+:mod:`lpv_hinf.analysis.report` turns it into text, JSON, figures and HTML.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import itertools
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import control
+import numpy as np
+import scipy.linalg as sla
+import tomllib
+
+from ..errors import LpvHinfError
+from ..implement.discrete import discretize, sos_ss
+from ..implement.scheduler import CascadeRunner, Schedule, ScheduledController
+from ..implement.table import ScheduleTable, grid_shape, read_table
+from ..model.axis import PHYSICAL_NAMES, AxisParameters, anti_resonance, axis_ss
+from .loops import position_loop, velocity_loop
+from .metrics import LoopMetrics, disk_margin, freqresp
+from .norms import hinf_norm, spectral_abscissa
+
+__all__ = [
+    "DEFAULTS_PATH",
+    "VerifyConfigError",
+    "Thresholds",
+    "BoxSettings",
+    "MovingSettings",
+    "VerifyConfig",
+    "load_config",
+    "Point",
+    "Check",
+    "PlantModel",
+    "VerifyResult",
+    "refined_axes",
+    "mesh_points",
+    "point_metrics",
+    "gamma_recheck",
+    "box_search",
+    "delay_check",
+    "simulate_cascade",
+    "moving_parameter",
+    "moving_checks",
+    "baseline_at",
+    "verify_table",
+    "run_verify",
+]
+
+#: The shipped defaults (thresholds and settings).
+DEFAULTS_PATH: Path = Path(str(resources.files("lpv_hinf") / "data" / "verify_defaults.toml"))
+
+_LOOPS = ("velocity", "position")
+
+
+class VerifyConfigError(LpvHinfError):
+    """A verification config file (``--config``) has an unknown key or a bad value."""
+
+
+# ---------------------------------------------------------------------------
+# configuration
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """Pass/fail limits (``[thresholds]`` of the config; meanings in the defaults file)."""
+
+    disk_margin: float = 0.4
+    sensitivity_peak: float = 2.0
+    complementary_peak: float = math.inf
+    zeta_min: float = 0.2
+    overshoot: float = 0.10
+    link_settling_grid: float = 2.0
+    link_settling_mesh: float = 2.5
+    position_settling_factor: float = 3.0
+    gamma_rtol: float = 0.05
+    box_disk_margin: float = 0.2
+    delay_disk_margin: float = 0.2
+    moving_growth: float = 2.0
+    moving_settled_error: float = 0.2
+
+
+@dataclass(frozen=True)
+class BoxSettings:
+    """The uncertainty box around each grid point (``[box]``).
+
+    ``relative`` maps a physical parameter name to the relative half-width of its
+    interval (0.3 = +-30 %).
+    """
+
+    relative: dict[str, float] = field(
+        default_factory=lambda: {"link_inertia": 0.3, "stiffness": 0.2, "motor_inertia": 0.2}
+    )
+    samples: int = 24
+    seed: int = 0
+    optimizer_evaluations: int = 40
+
+
+@dataclass(frozen=True)
+class MovingSettings:
+    """The moving-parameter simulations (``[moving]``)."""
+
+    arm: str = ""
+    trajectory_duration: float = 20.0
+    sweep_duration: float = 8.0
+    fast_factor: float = 5.0
+    period: float = 2.0
+    amplitude: float = 1.0
+    ramp_time: float = 0.5
+
+
+@dataclass(frozen=True)
+class VerifyConfig:
+    """Everything that parameterizes a verification run besides the table."""
+
+    thresholds: Thresholds = Thresholds()
+    box: BoxSettings = BoxSettings()
+    moving: MovingSettings = MovingSettings()
+    baseline: bool = True
+    source: str = "defaults"
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "thresholds": _jsonable(dataclasses.asdict(self.thresholds)),
+            "box": {**self.box.relative, **{k: getattr(self.box, k) for k in _BOX_SETTINGS}},
+            "moving": dataclasses.asdict(self.moving),
+            "baseline": {"enabled": self.baseline},
+            "source": self.source,
+        }
+
+
+_BOX_SETTINGS = ("samples", "seed", "optimizer_evaluations")
+
+
+def _read_toml(path: Path, what: str) -> dict[str, Any]:
+    p = Path(path)
+    if not p.is_file():
+        raise VerifyConfigError(f"{p}: no such {what}")
+    try:
+        return tomllib.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise VerifyConfigError(f"{p}: cannot read ({exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise VerifyConfigError(f"{p}: not valid TOML ({exc})") from None
+
+
+def _number(v: Any, key: str, where: str, *, integer: bool = False, allow_inf: bool = False) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise VerifyConfigError(f"{where}: {key} must be a number, got {v!r}")
+    if integer:
+        if isinstance(v, float) and not v.is_integer():
+            raise VerifyConfigError(f"{where}: {key} must be an integer, got {v!r}")
+        if v < 0:
+            raise VerifyConfigError(f"{where}: {key} must be >= 0, got {v!r}")
+        return int(v)
+    x = float(v)
+    if math.isnan(x) or (math.isinf(x) and not (allow_inf and x > 0)):
+        raise VerifyConfigError(f"{where}: {key} must be a finite number, got {v!r}")
+    if x < 0:
+        raise VerifyConfigError(f"{where}: {key} must be >= 0, got {v!r}")
+    return x
+
+
+def load_config(path: str | os.PathLike[str] | None = None) -> VerifyConfig:
+    """The shipped defaults, overridden by the TOML file ``path`` (if given).
+
+    Raises
+    ------
+    VerifyConfigError
+        Missing or invalid file, unknown table or key (the message names it), or a
+        value of the wrong type or out of range.
+    """
+    base = _read_toml(DEFAULTS_PATH, "defaults file")
+    where = "defaults"
+    user: dict[str, Any] = {}
+    if path is not None:
+        where = str(path)
+        user = _read_toml(Path(path), "config file")
+        for sec, val in user.items():
+            if sec not in base:
+                raise VerifyConfigError(f"{where}: unknown table [{sec}] (known: {', '.join(sorted(base))})")
+            if not isinstance(val, dict):
+                raise VerifyConfigError(f"{where}: [{sec}] must be a table")
+            for key in val:
+                known = set(base[sec]) | (set(PHYSICAL_NAMES) if sec == "box" else set())
+                if key not in known:
+                    raise VerifyConfigError(
+                        f"{where}: unknown key '{sec}.{key}' (known: {', '.join(sorted(known))})"
+                    )
+    merged = {sec: {**vals, **user.get(sec, {})} for sec, vals in base.items()}
+    th = {}
+    for f in dataclasses.fields(Thresholds):
+        if f.name not in merged["thresholds"]:
+            raise VerifyConfigError(f"{DEFAULTS_PATH}: missing thresholds.{f.name}")
+        th[f.name] = _number(merged["thresholds"][f.name], f"thresholds.{f.name}", where, allow_inf=True)
+    unknown = set(merged["thresholds"]) - set(th)
+    if unknown:
+        raise VerifyConfigError(f"{DEFAULTS_PATH}: unknown key 'thresholds.{sorted(unknown)[0]}'")
+    box = merged["box"]
+    rel = {}
+    for k, v in box.items():
+        if k in _BOX_SETTINGS:
+            continue
+        if k not in PHYSICAL_NAMES:
+            raise VerifyConfigError(f"{where}: unknown key 'box.{k}'")
+        x = _number(v, f"box.{k}", where)
+        if x >= 1.0:
+            raise VerifyConfigError(f"{where}: box.{k} must be < 1 (a relative half-width), got {v!r}")
+        if x > 0:
+            rel[k] = x
+    box_s = BoxSettings(
+        relative=rel,
+        samples=_number(box["samples"], "box.samples", where, integer=True),
+        seed=_number(box["seed"], "box.seed", where, integer=True),
+        optimizer_evaluations=_number(
+            box["optimizer_evaluations"], "box.optimizer_evaluations", where, integer=True
+        ),
+    )
+    mv = merged["moving"]
+    if not isinstance(mv["arm"], str):
+        raise VerifyConfigError(f"{where}: moving.arm must be a string (a path, or '' for the shipped arm)")
+    vals: dict[str, Any] = {"arm": mv["arm"]}
+    for f in dataclasses.fields(MovingSettings):
+        if f.name == "arm":
+            continue
+        x = _number(mv[f.name], f"moving.{f.name}", where)
+        if x <= 0:
+            raise VerifyConfigError(f"{where}: moving.{f.name} must be > 0, got {mv[f.name]!r}")
+        vals[f.name] = x
+    if vals["ramp_time"] >= 0.5 * vals["period"]:
+        raise VerifyConfigError(f"{where}: moving.ramp_time must be shorter than half of moving.period")
+    enabled = merged["baseline"]["enabled"]
+    if not isinstance(enabled, bool):
+        raise VerifyConfigError(f"{where}: baseline.enabled must be true or false, got {enabled!r}")
+    return VerifyConfig(
+        thresholds=Thresholds(**th),
+        box=box_s,
+        moving=MovingSettings(**vals),
+        baseline=enabled,
+        source=where,
+    )
+
+
+# ---------------------------------------------------------------------------
+# points, plant, controllers
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Point:
+    """A point of the scheduling space that was checked.
+
+    Attributes
+    ----------
+    kind : str
+        ``"grid"`` (a grid point of the table) or ``"mesh"`` (between grid points).
+    index : tuple of int
+        Grid index (grid points) or index into the refined mesh (mesh points).
+    params : dict of str to float
+        The scheduling parameters.
+    """
+
+    kind: str
+    index: tuple[int, ...]
+    params: dict[str, float]
+
+    def label(self) -> str:
+        vals = ", ".join(f"{k}={v:.6g}" for k, v in self.params.items())
+        return f"{self.kind} {tuple(int(i) for i in self.index)} ({vals})"
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "index": list(self.index), "params": dict(self.params)}
+
+
+@dataclass
+class Check:
+    """One evaluated check.
+
+    ``relation`` is ``">="`` or ``"<="`` (value against limit) or ``"stable"``
+    (value = spectral radius of the discrete closed loop, must be < 1).
+    ``informational`` checks are reported but never make verification fail.
+    """
+
+    name: str
+    point: Point | None
+    value: float
+    limit: float
+    relation: str
+    passed: bool
+    informational: bool = False
+    note: str = ""
+
+    @property
+    def slack(self) -> float:
+        """Relative distance to the limit (negative when failed)."""
+        v, lim = self.value, self.limit
+        if self.relation == "stable":
+            # a stable loop with integral action has a pole just inside the unit circle:
+            # that is no measure of how close it is to failing, so stable loops rank last
+            # and unstable ones first (below every failed margin)
+            if self.passed:
+                return math.inf
+            return -1.0 - (v - 1.0) if math.isfinite(v) else -math.inf
+        if not math.isfinite(lim):
+            return math.inf
+        if not math.isfinite(v):
+            return -math.inf if self.relation == "<=" else math.inf
+        scale = abs(lim) if lim != 0 else 1.0
+        return (v - lim) / scale if self.relation == ">=" else (lim - v) / scale
+
+    def where(self) -> str:
+        """The point's label, or what a check without a point is about."""
+        if self.point is not None:
+            return self.point.label()
+        return "the simulation" if self.name.startswith("moving/") else "the table"
+
+    def describe(self) -> str:
+        where = self.where()
+        if self.relation == "stable":
+            what = f"spectral radius {_fmt(self.value)} (must be < 1)"
+        else:
+            what = f"{_fmt(self.value)} (limit {self.relation} {_fmt(self.limit)})"
+        note = f"; {self.note}" if self.note else ""
+        return f"{self.name} at {where}: {what}{note}"
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "point": None if self.point is None else self.point.as_dict(),
+            "value": _num(self.value),
+            "limit": _num(self.limit),
+            "relation": self.relation,
+            "passed": self.passed,
+            "informational": self.informational,
+            "note": self.note,
+        }
+
+
+def _fmt(x: float) -> str:
+    if x is None:
+        return "n/a"
+    if isinstance(x, float) and math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return f"{x:.4g}"
+
+
+def _num(x: Any) -> Any:
+    if isinstance(x, (np.floating, np.integer)):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None if math.isnan(x) else ("inf" if x > 0 else "-inf")
+    return x
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return [_jsonable(v) for v in x.tolist()]
+    if isinstance(x, (np.bool_,)):
+        return bool(x)
+    return _num(x)
+
+
+class PlantModel:
+    """The plant of the table at any point of the scheduling space.
+
+    Scheduling parameters take the point's values; a parameter stored as a scalar
+    is fixed; a non-scheduling parameter stored per grid point is interpolated
+    multilinearly between grid points (and clamped outside the grid).
+    """
+
+    def __init__(self, table: ScheduleTable) -> None:
+        self.table = table
+        self.names = tuple(table.parameter_names)
+        self.axes = [np.asarray(table.axes[n], float) for n in self.names]
+        self._fixed: dict[str, float] = {}
+        self._gridded: dict[str, np.ndarray] = {}
+        for k, v in table.plant.items():
+            if k in self.names:
+                continue
+            arr = np.asarray(v, float)
+            if arr.ndim == 0:
+                self._fixed[k] = float(arr)
+            else:
+                self._gridded[k] = arr
+
+    def at_index(self, index: tuple[int, ...]) -> AxisParameters:
+        """The plant stored at a grid point."""
+        d = {
+            k: float(np.asarray(v, float)[index]) if np.ndim(v) else float(v)
+            for k, v in self.table.plant.items()
+        }
+        return AxisParameters(**d)
+
+    def at(self, params: Mapping[str, float]) -> AxisParameters:
+        """The plant at the scheduling parameters ``params``."""
+        d = dict(self._fixed)
+        for k, arr in self._gridded.items():
+            d[k] = float(self._interp(arr, params))
+        for n in self.names:
+            d[n] = float(params[n])
+        return AxisParameters(**d)
+
+    def _interp(self, arr: np.ndarray, params: Mapping[str, float]) -> float:
+        idx_w: list[list[tuple[int, float]]] = []
+        for ax, n in zip(self.axes, self.names):
+            x = min(max(float(params[n]), ax[0]), ax[-1])
+            if ax.size == 1:
+                idx_w.append([(0, 1.0)])
+                continue
+            i = min(int(np.searchsorted(ax, x, side="right")) - 1, ax.size - 2)
+            t = (x - ax[i]) / (ax[i + 1] - ax[i])
+            idx_w.append([(i, 1.0 - t), (i + 1, t)])
+        total = 0.0
+        for combo in itertools.product(*idx_w):
+            w = math.prod(c[1] for c in combo)
+            if w != 0.0:
+                total += w * float(arr[tuple(c[0] for c in combo)])
+        return total
+
+
+def controller_ss(sc: ScheduledController) -> control.StateSpace:
+    """A discrete state-space model of a scheduled controller (SOS or polytopic)."""
+    if sc.sos is not None:
+        return control.ss(sos_ss(sc.sos, sc.sample_time))
+    A, B, C, D = sc.ss
+    return control.ss(A, B, C, D, sc.sample_time)
+
+
+def _controllers(schedule: Schedule, params: Mapping[str, float]) -> tuple[control.StateSpace, ...]:
+    return tuple(controller_ss(schedule.controller_at(loop, **params)) for loop in _LOOPS)
+
+
+def grid_point_list(table: ScheduleTable) -> list[Point]:
+    """Every grid point of the table, in C order."""
+    names = tuple(table.parameter_names)
+    out = []
+    for idx in np.ndindex(*grid_shape(table)):
+        out.append(Point("grid", idx, {n: float(table.axes[n][i]) for n, i in zip(names, idx)}))
+    return out
+
+
+def refined_axes(table: ScheduleTable, refine: int) -> dict[str, np.ndarray]:
+    """Every axis with ``refine - 1`` equally spaced values added inside each cell."""
+    out = {}
+    for n in table.parameter_names:
+        a = np.asarray(table.axes[n], float)
+        if a.size == 1 or refine <= 1:
+            out[n] = a.copy()
+            continue
+        parts = [np.linspace(a[i], a[i + 1], refine + 1)[:-1] for i in range(a.size - 1)]
+        out[n] = np.concatenate(parts + [a[-1:]])
+    return out
+
+
+def mesh_points(table: ScheduleTable, refine: int) -> list[Point]:
+    """The refined mesh without the grid points themselves.
+
+    With ``refine = N`` each cell edge gets ``N - 1`` extra points; the mesh is
+    the tensor product of the refined axes, so it holds the extra points on the
+    cell edges, on the faces and inside the cells.
+    """
+    names = tuple(table.parameter_names)
+    ref = refined_axes(table, refine)
+    out = []
+    shape = tuple(ref[n].size for n in names)
+    for idx in np.ndindex(*shape):
+        on_grid = all((table.axes[n].size == 1) or (i % refine == 0) for n, i in zip(names, idx))
+        if on_grid:
+            continue
+        out.append(Point("mesh", idx, {n: float(ref[n][i]) for n, i in zip(names, idx)}))
+    return out
+
+
+def f_ar_hz(axis: AxisParameters) -> float:
+    """The anti-resonance of the axis in Hz."""
+    return anti_resonance(axis)[0] / (2 * math.pi)
+
+
+# ---------------------------------------------------------------------------
+# metrics and checks of the two loops
+# ---------------------------------------------------------------------------
+
+
+def point_metrics(
+    axis: AxisParameters, Cv: control.StateSpace, Cp: control.StateSpace, Ts: float
+) -> dict[str, LoopMetrics]:
+    """DESIGN.md metrics of the discrete velocity and position loops (ZOH plant).
+
+    Raises
+    ------
+    ArithmeticError
+        When SLICOT cannot compute a norm (a loop at the very edge of stability);
+        :func:`verify_table` records that as a failed ``metrics`` check.
+    """
+    from ..workflow.design import position_metrics, velocity_metrics
+
+    return {
+        "velocity": velocity_metrics(axis, Cv, Ts=Ts),
+        "position": position_metrics(axis, Cv, Cp, Ts=Ts),
+    }
+
+
+def _radius(
+    axis: AxisParameters, Cv: control.StateSpace, Cp: control.StateSpace, Ts: float, loop: str
+) -> float:
+    sys = velocity_loop(axis, Cv, Ts=Ts).sys if loop == "velocity" else position_loop(axis, Cv, Cp, Ts=Ts).sys
+    return spectral_abscissa(sys)
+
+
+def loop_checks(
+    scope: str,
+    point: Point,
+    metrics: Mapping[str, LoopMetrics],
+    f_ar: float,
+    th: Thresholds,
+    *,
+    settling: float,
+    radius: Mapping[str, float] | None = None,
+    informational: bool = False,
+) -> list[Check]:
+    """The pass/fail checks of both loops at one point.
+
+    ``radius`` holds the spectral radius of each discrete closed loop (the value of
+    the stability check); without it the value is 0 (stable) or inf (unstable).
+
+    ``settling`` is the velocity-loop link settling limit in units of ``1/f_ar``;
+    the position loop uses ``settling * th.position_settling_factor``.
+    """
+    out: list[Check] = []
+
+    def add(name: str, value: float, limit: float, rel: str, note: str = "") -> None:
+        v = float(value) if value is not None else math.nan
+        if rel == "stable":
+            ok = math.isfinite(v) and v < 1.0
+        elif rel == ">=":
+            ok = v >= limit
+        else:
+            ok = v <= limit
+        out.append(Check(f"{scope}/{name}", point, v, float(limit), rel, bool(ok), informational, note))
+
+    for loop in _LOOPS:
+        m = metrics[loop]
+        r = radius[loop] if radius is not None else (0.0 if m.stable else math.inf)
+        add(f"{loop}/stable", r, 1.0, "stable")
+        if not m.stable:
+            continue
+        add(f"{loop}/disk_margin", m.disk_margin, th.disk_margin, ">=")
+        add(f"{loop}/sensitivity_peak", m.sensitivity_peak, th.sensitivity_peak, "<=")
+        if math.isfinite(th.complementary_peak):
+            add(f"{loop}/complementary_peak", m.complementary_peak, th.complementary_peak, "<=")
+        add(f"{loop}/zeta_min", m.zeta_min, th.zeta_min, ">=")
+        add(f"{loop}/motor_overshoot", m.motor.overshoot, th.overshoot, "<=")
+        add(f"{loop}/link_overshoot", m.link.overshoot, th.overshoot, "<=")
+        lim = settling * (th.position_settling_factor if loop == "position" else 1.0)
+        ts = m.link.settling_time if m.link.settled else math.inf
+        add(
+            f"{loop}/link_settling",
+            ts * f_ar,
+            lim,
+            "<=",
+            f"{_fmt(ts)} s, f_ar {f_ar:.3g} Hz (value and limit in units of 1/f_ar)",
+        )
+    return out
+
+
+def metrics_record(metrics: Mapping[str, LoopMetrics], f_ar: float) -> dict[str, Any]:
+    """JSON-ready numbers of both loops, plus link settling in units of ``1/f_ar``."""
+    out: dict[str, Any] = {"f_ar_hz": f_ar}
+    for loop, m in metrics.items():
+        d = _jsonable(dataclasses.asdict(m))
+        d["link_settling_far"] = (
+            _num(m.link.settling_time * f_ar) if m.link is not None and m.link.settled else None
+        )
+        out[loop] = d
+    return out
+
+
+# ---------------------------------------------------------------------------
+# gamma re-check
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class DesignRecipe:
+    """What the provenance says about how the controllers were designed."""
+
+    family: str
+    options: Any  # lpv_hinf.workflow.design.DesignOptions
+    specs: Any  # TimeSpecs, or None: derived per point by specs_from_axis
+
+
+def design_recipe(table: ScheduleTable) -> tuple[DesignRecipe | None, str]:
+    """The design recipe recorded in the table, or ``(None, why not)``.
+
+    Needs the provenance attributes ``options`` (the DesignOptions as JSON) and the
+    delivered continuous controllers in the point data.
+    """
+    from ..synthesis.specs import TimeSpecs
+    from ..synthesis.weights import StandardChoices, ZeroPreservingChoices
+    from ..workflow.design import DesignOptions
+
+    prov = table.provenance
+    for loop in _LOOPS:
+        for part in ("zeros", "poles", "gain"):
+            if f"{loop}/continuous_{part}" not in table.point_data:
+                return None, f"the table has no {loop}/continuous_{part} (delivered continuous controller)"
+    if not prov.get("options"):
+        return None, "the table's provenance has no 'options' (design options)"
+    try:
+        o = json.loads(prov["options"])
+        if not o:
+            return None, "the table's provenance 'options' is empty"
+        o["zero_preserving"] = ZeroPreservingChoices(**o["zero_preserving"])
+        o["position_zero_preserving"] = ZeroPreservingChoices(**o["position_zero_preserving"])
+        o["standard"] = StandardChoices(**o["standard"])
+        options = DesignOptions(**o)
+    except (json.JSONDecodeError, TypeError, KeyError, LpvHinfError) as exc:
+        raise LpvHinfError(f"provenance 'options' cannot be read as design options: {exc}") from None
+    family = prov.get("weights") or options.weights
+    if family != options.weights:
+        raise LpvHinfError(
+            f"provenance 'weights' ({family!r}) disagrees with options.weights ({options.weights!r})"
+        )
+    specs = None
+    raw = prov.get("specs", "")
+    if raw:
+        try:
+            s = json.loads(raw)
+        except json.JSONDecodeError:
+            s = raw
+        if isinstance(s, dict):
+            try:
+                specs = TimeSpecs(**s)
+            except (TypeError, LpvHinfError) as exc:
+                raise LpvHinfError(f"provenance 'specs' cannot be read: {exc}") from None
+    return DesignRecipe(family, options, specs), ""
+
+
+def _roots(rows: np.ndarray) -> np.ndarray:
+    r = np.asarray(rows, float).reshape(-1, 2)
+    r = r[np.all(np.isfinite(r), axis=1)]
+    return r[:, 0] + 1j * r[:, 1]
+
+
+def stored_continuous(
+    table: ScheduleTable, loop: str, index: tuple[int, ...]
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Zeros, poles and gain of the delivered continuous controller at a grid point."""
+    pd = table.point_data
+    return (
+        _roots(pd[f"{loop}/continuous_zeros"][index]),
+        _roots(pd[f"{loop}/continuous_poles"][index]),
+        float(np.asarray(pd[f"{loop}/continuous_gain"])[index]),
+    )
+
+
+def gamma_recheck(
+    table: ScheduleTable, recipe: DesignRecipe, index: tuple[int, ...], axis: AxisParameters
+) -> dict[str, dict[str, float]]:
+    """Independent closed-loop ``||T_wz||_inf`` of the delivered continuous controllers.
+
+    The generalized plant is rebuilt from the plant, the weights family and the
+    options recorded in the provenance (velocity loop: current -> motor velocity;
+    position loop: the closed continuous velocity loop times the shifted
+    integrator, as in the design), closed with the stored continuous controller
+    (``lft``) and measured with SLICOT AB13DD.
+
+    Returns
+    -------
+    dict
+        Per loop: ``gamma`` and ``gamma_opt`` (from the table), ``norm`` (the
+        recomputed value) and ``ratio = norm / gamma``.
+    """
+    from ..synthesis.reduce import from_zpk
+    from ..synthesis.specs import specs_from_axis
+    from ..synthesis.weights import standard_weights, zero_preserving_weights, zpk_ss
+    from ..workflow.design import INTEGRATOR_SHIFT_RATIO, position_plant_tf, position_specs
+
+    o = recipe.options
+    specs = recipe.specs or specs_from_axis(axis)
+    pspecs = position_specs(specs)
+    G = control.tf(axis_ss(axis)[0, 0])
+    zv, pv, kv = stored_continuous(table, "velocity", index)
+    zp, pp, kp = stored_continuous(table, "position", index)
+    if recipe.family == "standard":
+        Wv = standard_weights(specs, choices=o.standard)
+    else:
+        Wv = zero_preserving_weights(G, specs, choices=o.zero_preserving)
+    Gp = position_plant_tf(
+        axis, from_zpk(zv, pv, kv), integrator_shift=INTEGRATOR_SHIFT_RATIO / pspecs.rise_time
+    )
+    if recipe.family == "standard":
+        Wp = standard_weights(pspecs, choices=o.standard)
+    else:
+        zeros = np.concatenate([zv, control.ss(axis_ss(axis)[0, 0]).zeros()])
+        Wp = zero_preserving_weights(Gp, pspecs, choices=o.position_zero_preserving, plant_zeros=zeros)
+    out = {}
+    for loop, W, plant, (z, p, k) in (
+        ("velocity", Wv, G, (zv, pv, kv)),
+        ("position", Wp, Gp, (zp, pp, kp)),
+    ):
+        K = zpk_ss(z, p, k)
+        cl = W.generalized_plant(plant).closed_loop(K)
+        norm = hinf_norm(control.ss(cl))[0]
+        gamma = float(
+            np.asarray(table.point_data.get(f"{loop}/gamma", np.full(grid_shape(table), np.nan)))[index]
+        )
+        gopt = float(
+            np.asarray(table.point_data.get(f"{loop}/gamma_opt", np.full(grid_shape(table), np.nan)))[index]
+        )
+        out[loop] = {"gamma": gamma, "gamma_opt": gopt, "norm": norm, "ratio": norm / gamma}
+    return out
+
+
+# ---------------------------------------------------------------------------
+# robustness: uncertainty box and extra delay
+# ---------------------------------------------------------------------------
+
+
+def _robust_eval(
+    axis: AxisParameters, Cv: control.StateSpace, Cp: control.StateSpace, Ts: float
+) -> dict[str, float]:
+    """Spectral radius and disk margin of both discrete loops (0 margin when unstable)."""
+    out: dict[str, float] = {}
+    for loop in _LOOPS:
+        cl = velocity_loop(axis, Cv, Ts=Ts) if loop == "velocity" else position_loop(axis, Cv, Cp, Ts=Ts)
+        rho = spectral_abscissa(cl.sys)
+        out[f"{loop}_radius"] = rho
+        out[f"{loop}_disk_margin"] = _disk_margin(cl.L) if rho < 1.0 else 0.0
+    return out
+
+
+def _disk_margin(L: control.StateSpace) -> float:
+    """:func:`~lpv_hinf.analysis.metrics.disk_margin`; if SLICOT's AB13DD does not converge
+    (it can fail on loops at the edge of stability), ``2 / max |(1 - L) / (1 + L)|`` on a
+    dense logarithmic frequency grid up to the Nyquist frequency instead."""
+    try:
+        return disk_margin(L)
+    except (ArithmeticError, np.linalg.LinAlgError, ValueError):
+        Ts = float(L.dt)
+        w = np.logspace(-4, math.log10(0.9999 * math.pi / Ts), 40000)
+        h = freqresp(L, w).reshape(-1)
+        return float(2.0 / np.max(np.abs((1.0 - h) / (1.0 + h))))
+
+
+def _score(ev: Mapping[str, float]) -> tuple[float, str]:
+    """Worst of both loops: the disk margin when stable, ``1 - radius`` (< 0) when not."""
+    best = (math.inf, "")
+    for loop in _LOOPS:
+        rho = ev[f"{loop}_radius"]
+        s = ev[f"{loop}_disk_margin"] if rho < 1.0 else min(1.0 - rho, -1e-12)
+        if s < best[0]:
+            best = (s, loop)
+    return best
+
+
+def box_search(
+    axis: AxisParameters,
+    Cv: control.StateSpace,
+    Cp: control.StateSpace,
+    Ts: float,
+    box: BoxSettings,
+) -> dict[str, Any]:
+    """Worst case of stability and disk margin over the uncertainty box of one point.
+
+    The controllers stay fixed; the plant parameters named in ``box.relative``
+    vary in ``nominal * (1 +- half-width)``.  Evaluated at every corner and at
+    ``box.samples`` uniform random points (seeded), then a bounded Powell search
+    (at most ``box.optimizer_evaluations`` evaluations) from the worst of them
+    minimizes the score: the smaller disk margin of the two loops while both are
+    stable, ``1 - spectral radius`` (negative) once one is unstable.  The search
+    stops at the first unstable sample, which already decides the check.
+
+    Returns
+    -------
+    dict
+        ``worst_score``, ``worst_loop``, ``stable``, ``worst`` (parameter values and
+        relative offsets), the two disk margins and radii there, ``evaluations``.
+    """
+    from scipy.optimize import minimize
+
+    names = list(box.relative)
+    if not names:
+        ev = _robust_eval(axis, Cv, Cp, Ts)
+        s, loop = _score(ev)
+        return {"worst_score": s, "worst_loop": loop, "stable": s > 0, "worst": {}, **ev, "evaluations": 1}
+    nominal = axis.as_dict()
+    half = np.array([box.relative[n] for n in names])
+    cache: dict[tuple[float, ...], tuple[float, str, dict[str, float]]] = {}
+
+    def axis_of(x: np.ndarray) -> AxisParameters:
+        ch = {n: nominal[n] * (1.0 + h * float(xi)) for n, h, xi in zip(names, half, x)}
+        return axis.with_(**ch)
+
+    def evaluate(x: np.ndarray) -> tuple[float, str, dict[str, float]]:
+        key = tuple(np.round(np.clip(x, -1, 1), 12))
+        if key not in cache:
+            ev = _robust_eval(axis_of(np.array(key)), Cv, Cp, Ts)
+            s, loop = _score(ev)
+            cache[key] = (s, loop, ev)
+        return cache[key]
+
+    rng = np.random.default_rng(box.seed)
+    corners = np.array(list(itertools.product((-1.0, 1.0), repeat=len(names))))
+    randoms = rng.uniform(-1.0, 1.0, size=(box.samples, len(names)))
+    worst_x, worst = None, None
+    for x in itertools.chain(corners, randoms):
+        r = evaluate(x)
+        if worst is None or r[0] < worst[0]:
+            worst_x, worst = x, r
+        if r[0] < 0:
+            break
+    optimizer: dict[str, Any] = {"ran": False}
+    if worst[0] >= 0 and box.optimizer_evaluations > 0:
+        res = minimize(
+            lambda x: evaluate(x)[0],
+            worst_x,
+            method="Powell",
+            bounds=[(-1.0, 1.0)] * len(names),
+            options={"maxfev": box.optimizer_evaluations, "xtol": 1e-3, "ftol": 1e-4},
+        )
+        optimizer = {"ran": True, "start_score": worst[0], "message": str(res.message), "nfev": int(res.nfev)}
+        for key, r in cache.items():
+            if r[0] < worst[0]:
+                worst_x, worst = np.array(key), r
+        optimizer["end_score"] = worst[0]
+    s, loop, ev = worst
+    ax_w = axis_of(worst_x)
+    return {
+        "worst_score": s,
+        "worst_loop": loop,
+        "stable": s > 0,
+        "worst": {
+            n: {"value": getattr(ax_w, n), "relative": float(h * xi)}
+            for n, h, xi in zip(names, half, worst_x)
+        },
+        **ev,
+        "evaluations": len(cache),
+        "optimizer": optimizer,
+    }
+
+
+def delay_check(
+    axis: AxisParameters, Cv: control.StateSpace, Cp: control.StateSpace, Ts: float
+) -> dict[str, float]:
+    """Both loops with one extra sample of computational delay (``z^-1`` after the velocity controller).
+
+    The current command computed from the samples at ``k`` is applied at
+    ``k + 1``; the position loop sees the delay through its inner loop.
+    """
+    z1 = control.ss(control.tf([1.0], [1.0, 0.0], Ts))
+    Cvd = control.series(Cv, z1)
+    return _robust_eval(axis, control.ss(Cvd), Cp, Ts)
+
+
+# ---------------------------------------------------------------------------
+# moving parameter
+# ---------------------------------------------------------------------------
+
+
+def reference_pattern(t: np.ndarray, period: float, amplitude: float, ramp_time: float) -> np.ndarray:
+    """Motor-position reference: in every period a ramp from 0 to ``amplitude`` over
+    ``ramp_time``, a hold until half the period, a step back to 0 and a hold."""
+    ph = np.mod(t, period)
+    return np.where(ph < ramp_time, amplitude * ph / ramp_time, np.where(ph < 0.5 * period, amplitude, 0.0))
+
+
+def triangle(t: np.ndarray, lo: float, hi: float, rate: float) -> np.ndarray:
+    """A triangle wave from ``lo`` up to ``hi`` and back, with slope ``+-rate``."""
+    period = 2.0 * (hi - lo) / rate
+    ph = np.mod(t, period) / period
+    return lo + (hi - lo) * (1.0 - np.abs(1.0 - 2.0 * ph))
+
+
+def _plant_matrices(axis: AxisParameters, inertia_rate: float) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous model with the motor position as a fourth state, for a moving ``Jl``.
+
+    States ``[omega_m, omega_l, delta, theta_m]``.  The link equation is the one of
+    the scheduled joint's Lagrangian, ``d(Jl omega_l)/dt = tau_spring - Bl omega_l``,
+    i.e. ``Jl omega_l' = ... - Jl' omega_l``: the inertia rate enters as an extra
+    (possibly negative) link friction.
+    """
+    G = axis_ss(axis)
+    A3 = np.asarray(G.A, float)
+    A = np.zeros((4, 4))
+    A[:3, :3] = A3
+    A[1, 1] -= inertia_rate / axis.link_inertia
+    A[3, 0] = 1.0
+    B = np.zeros((4, 1))
+    B[:3] = np.asarray(G.B, float)
+    return A, B
+
+
+class _MovingPlant:
+    """:func:`_plant_matrices` along a simulation, fast when only the link inertia moves.
+
+    The link inertia enters the two-mass model only through the link equation (row
+    1 of :func:`~lpv_hinf.model.axis.axis_ss`, which is divided by ``Jl``), so for a
+    new ``Jl`` that row is rescaled by ``Jl_ref / Jl`` instead of rebuilding the model;
+    the model is rebuilt whenever any other plant parameter changes.
+    """
+
+    def __init__(self, plant: PlantModel) -> None:
+        self.plant = plant
+        self._fast = not plant._gridded
+        self._key: tuple[float, ...] | None = None
+        self._ref: tuple[np.ndarray, np.ndarray, float] | None = None
+
+    def matrices(self, params: Mapping[str, float], rate: float) -> tuple[np.ndarray, np.ndarray]:
+        if not self._fast or "link_inertia" not in params:
+            return _plant_matrices(self.plant.at(params), rate)
+        key = tuple(v for k, v in params.items() if k != "link_inertia")
+        jl = float(params["link_inertia"])
+        if key != self._key:
+            A, B = _plant_matrices(self.plant.at(params), 0.0)
+            self._key, self._ref = key, (A, B, jl)
+        A0, B0, jl0 = self._ref
+        A = A0.copy()
+        A[1, :3] *= jl0 / jl
+        A[1, 1] -= rate / jl
+        return A, B0
+
+
+def simulate_cascade(
+    schedule: Schedule,
+    plant: PlantModel,
+    t: np.ndarray,
+    params: Mapping[str, np.ndarray],
+    reference: np.ndarray,
+) -> dict[str, np.ndarray]:
+    """Run the discrete cascade (:class:`CascadeRunner`) against a time-varying two-mass plant.
+
+    The runner is called once per sample ``t[k]`` (spacing = the table's sample
+    time) with the measured motor position and velocity and the scheduling
+    parameters at ``t[k]``; its current command is held over the sample (ZOH).  The
+    plant is advanced by the exact ZOH step of the model frozen at the midpoint of
+    the sample (``Jl = (Jl[k] + Jl[k+1]) / 2``, ``Jl' = (Jl[k+1] - Jl[k]) / Ts``),
+    which is second-order accurate in the inertia's variation over one sample
+    (at the arm's rate bound ``Jl`` changes by about 0.2 % per sample).
+
+    Returns
+    -------
+    dict of ndarray
+        ``t``, ``reference``, ``motor_position``, ``link_position`` (``Kr theta_l``),
+        ``motor_velocity``, ``link_velocity`` (``Kr omega_l``), ``twist`` (``Kr delta``),
+        ``twist_velocity`` (``omega_m - Kr omega_l``), ``current``, ``saturated``, and the
+        scheduling parameters by name.
+    """
+    Ts = schedule.sample_time
+    n = t.size
+    names = schedule.parameter_names
+    runner = CascadeRunner(schedule)
+    x = np.zeros(4)
+    rec = np.zeros((n, 4))
+    cur = np.zeros(n)
+    sat = np.zeros(n, bool)
+    pvals = {k: np.asarray(params[k], float) for k in names}
+    jl = pvals.get("link_inertia")
+    moving = _MovingPlant(plant)
+    last_key = None
+    Ad = Bd = None
+    M = np.zeros((5, 5))
+    for k in range(n):
+        rec[k] = x
+        if not np.abs(x).max() < 1e12:  # diverged (or NaN)
+            rec[k:] = np.nan
+            cur[k:] = np.nan
+            break
+        p = {name: float(pvals[name][k]) for name in names}
+        u = runner.step(float(reference[k]), float(x[3]), float(x[0]), **p)
+        cur[k] = u
+        sat[k] = runner.saturated
+        k1 = min(k + 1, n - 1)
+        mid = {name: 0.5 * (pvals[name][k] + pvals[name][k1]) for name in names}
+        rate = (jl[k1] - jl[k]) / Ts if jl is not None and k1 > k else 0.0
+        key = (tuple(mid.values()), rate)
+        if key != last_key:
+            A, B = moving.matrices(mid, rate)
+            M[:4, :4] = A * Ts
+            M[:4, 4:] = B * Ts
+            E = sla.expm(M)
+            Ad, Bd = E[:4, :4], E[:4, 4]
+            last_key = key
+        x = Ad @ x + Bd * u
+    axis0 = plant.at({name: float(pvals[name][0]) for name in names})
+    Kr = axis0.gear_ratio
+    out = {
+        "t": t,
+        "reference": np.asarray(reference, float),
+        "motor_position": rec[:, 3],
+        "link_position": rec[:, 3] - Kr * rec[:, 2],
+        "motor_velocity": rec[:, 0],
+        "link_velocity": Kr * rec[:, 1],
+        "twist": Kr * rec[:, 2],
+        "twist_velocity": rec[:, 0] - Kr * rec[:, 1],
+        "current": cur,
+        "saturated": sat,
+    }
+    for name in names:
+        out[name] = pvals[name]
+    return out
+
+
+def moving_metrics(sim: Mapping[str, np.ndarray], period: float) -> dict[str, Any]:
+    """Link tracking error, peak twist, and growth of the twist-velocity envelope.
+
+    ``link_error_max`` includes the reference steps themselves;
+    ``link_error_settled`` is the largest error in the last 10 % of every half
+    period, just before the reference moves again (how well the link settled).
+
+    ``growth`` compares the peak ``|omega_m - Kr omega_l|`` of the last quarter of
+    the reference periods (at least one) with that of the first quarter; a loop
+    that loses stability while the parameter moves makes it grow without bound.
+    """
+    t = sim["t"]
+    finite = bool(np.all(np.isfinite(sim["motor_position"])))
+    err = sim["link_position"] - sim["reference"]
+    tv = np.abs(sim["twist_velocity"])
+    n_per = max(1, int(math.floor(t[-1] / period + 1e-9)))
+    peaks = []
+    for i in range(n_per):
+        m = (t >= i * period) & (t < (i + 1) * period)
+        peaks.append(float(np.nanmax(tv[m])) if np.any(m) else math.nan)
+    q = max(1, n_per // 4)
+    first = max(peaks[:q]) if peaks else math.nan
+    last = max(peaks[-q:]) if peaks else math.nan
+    if not finite:
+        growth = math.inf
+    elif first > 0:
+        growth = last / first
+    else:
+        growth = 1.0 if last == 0 else math.inf
+    # settled error: the last 10 % of every half period (just before the reference changes again)
+    half = 0.5 * period
+    settled = np.mod(t, half) >= 0.9 * half
+    return {
+        "finite": finite,
+        "duration_s": float(t[-1]),
+        "periods": n_per,
+        "link_error_max": float(np.nanmax(np.abs(err))) if finite else math.inf,
+        "link_error_settled": float(np.nanmax(np.abs(err[settled])))
+        if finite and np.any(settled)
+        else math.inf,
+        "link_error_rms": float(np.sqrt(np.nanmean(err**2))) if finite else math.inf,
+        "twist_peak": float(np.nanmax(np.abs(sim["twist"]))) if finite else math.inf,
+        "twist_velocity_peak": float(np.nanmax(tv)) if finite else math.inf,
+        "period_twist_velocity_peaks": peaks,
+        "growth": growth,
+        "current_peak": float(np.nanmax(np.abs(sim["current"]))) if finite else math.inf,
+        "saturated_fraction": float(np.mean(sim["saturated"])),
+    }
+
+
+_ARM_CACHE: dict[str, Any] = {}
+
+
+def _arm_data(path: str, duration: float, dt: float) -> dict[str, Any]:
+    """Arm, inertia range, rate bound and example trajectory (cached per run settings)."""
+    from ..model.workspace import (
+        ARM6_PATH,
+        example_trajectory,
+        inertia_range,
+        inertia_rate_bound,
+        inertia_trajectory,
+        load_arm,
+    )
+
+    key = json.dumps([path, duration, dt])
+    if key not in _ARM_CACHE:
+        arm = load_arm(path or ARM6_PATH)
+        r = inertia_range(arm)
+        rate = inertia_rate_bound(arm)
+        traj = example_trajectory(arm, duration=duration, dt=dt)
+        J = inertia_trajectory(arm, traj.t, traj.q)
+        _ARM_CACHE[key] = {
+            "arm": arm.name,
+            "arm_path": str(path or ARM6_PATH),
+            "min": float(r.min),
+            "max": float(r.max),
+            "rate": float(rate),
+            "t": traj.t,
+            "J": J,
+        }
+    return _ARM_CACHE[key]
+
+
+def moving_parameter(
+    schedule: Schedule,
+    plant: PlantModel,
+    settings: MovingSettings,
+    *,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """The moving-parameter simulations of check 4.
+
+    Needs ``link_inertia`` among the scheduling parameters.  The arm's inertia
+    ``J(t)`` along :func:`~lpv_hinf.model.workspace.example_trajectory` is mapped
+    affinely from the arm's range ``[J_min, J_max]`` onto the table's link-inertia
+    axis ``[lo, hi]``; the arm's rate bound is scaled by the same factor.  Three
+    cases: ``example`` (the mapped trajectory), ``sweep`` (a triangle between ``lo``
+    and ``hi`` at the mapped rate bound) and ``fast`` (the same at
+    ``fast_factor`` times that rate).  The other scheduling parameters stay at the
+    middle of their axes.  The reference is :func:`reference_pattern`.
+
+    Returns
+    -------
+    dict
+        ``{"skipped": reason}`` or ``{"mapping": ..., "cases": {name: {"metrics": ...,
+        "series": ...}}}``.
+    """
+    names = schedule.parameter_names
+    if "link_inertia" not in names:
+        return {"skipped": "link_inertia is not a scheduling parameter of this table"}
+    Ts = schedule.sample_time
+    lo, hi = float(schedule.axes["link_inertia"][0]), float(schedule.axes["link_inertia"][-1])
+    if not hi > lo:
+        return {"skipped": "the link-inertia axis has a single value"}
+    arm = _arm_data(settings.arm, settings.trajectory_duration, Ts)
+    scale = (hi - lo) / (arm["max"] - arm["min"])
+    rate = arm["rate"] * scale
+    mids = {n: 0.5 * (float(schedule.axes[n][0]) + float(schedule.axes[n][-1])) for n in names}
+    cases: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    t = arm["t"]
+    cases["example"] = (t, lo + (arm["J"] - arm["min"]) * scale)
+    ts = Ts * np.arange(int(round(settings.sweep_duration / Ts)) + 1)
+    cases["sweep"] = (ts, triangle(ts, lo, hi, rate))
+    cases["fast"] = (ts, triangle(ts, lo, hi, rate * settings.fast_factor))
+    out: dict[str, Any] = {
+        "mapping": {
+            "arm": arm["arm"],
+            "arm_path": arm["arm_path"],
+            "arm_inertia_range": [arm["min"], arm["max"]],
+            "arm_rate_bound": arm["rate"],
+            "table_inertia_range": [lo, hi],
+            "scale": scale,
+            "rate_bound": rate,
+            "fast_rate": rate * settings.fast_factor,
+            "other_parameters": {n: v for n, v in mids.items() if n != "link_inertia"},
+        },
+        "cases": {},
+    }
+    for name, (tt, jl) in _progress(list(cases.items()), "moving parameter", progress):
+        params = {n: (jl if n == "link_inertia" else np.full(tt.size, mids[n])) for n in names}
+        ref = reference_pattern(tt, settings.period, settings.amplitude, settings.ramp_time)
+        try:
+            sim = simulate_cascade(schedule, plant, tt, params, ref)
+        except LpvHinfError as exc:  # e.g. the path needs a failed grid point
+            out["cases"][name] = {"error": str(exc), "metrics": {"finite": False, "growth": math.inf}}
+            continue
+        out["cases"][name] = {"metrics": moving_metrics(sim, settings.period), "series": sim}
+    return out
+
+
+def moving_checks(moving: Mapping[str, Any], th: Thresholds, settings: MovingSettings) -> list[Check]:
+    """Checks of the moving-parameter simulations.
+
+    Per case: ``growth`` (the twist-velocity envelope of the last quarter of the
+    reference periods over the first, infinite when the simulation diverged)
+    ``<= th.moving_growth``, and ``settled_error`` (the largest link tracking
+    error just before each reference change, as a fraction of the reference
+    amplitude) ``<= th.moving_settled_error``.  The ``fast`` case (beyond the
+    arm's rate bound) is informational.
+    """
+    out: list[Check] = []
+    for name, case in moving.get("cases", {}).items():
+        mm = case["metrics"]
+        info = name == "fast"
+        note = case.get("error", "") or (
+            f"settled link error {_fmt(mm.get('link_error_settled'))} rad, "
+            f"twist peak {_fmt(mm.get('twist_peak'))} rad"
+        )
+        if info:
+            note += f" (fast sweep at {settings.fast_factor:g} x the rate bound: informational)"
+        finite = bool(mm.get("finite"))
+        g = float(mm.get("growth", math.inf))
+        out.append(
+            Check(
+                f"moving/{name}/growth",
+                None,
+                g,
+                th.moving_growth,
+                "<=",
+                finite and g <= th.moving_growth,
+                informational=info,
+                note=note,
+            )
+        )
+        e = float(mm.get("link_error_settled", math.inf)) / settings.amplitude
+        out.append(
+            Check(
+                f"moving/{name}/settled_error",
+                None,
+                e,
+                th.moving_settled_error,
+                "<=",
+                finite and e <= th.moving_settled_error,
+                informational=info,
+                note="largest link error before a reference change / amplitude",
+            )
+        )
+    return out
+
+
+# ---------------------------------------------------------------------------
+# PI baseline
+# ---------------------------------------------------------------------------
+
+_BASELINE_MEMO: dict[str, tuple[float, float, float]] = {}
+
+
+def _baseline_key(axis: AxisParameters, specs: Any) -> str:
+    doc = json.dumps({"axis": axis.as_dict(), "specs": specs.as_dict()}, sort_keys=True)
+    return hashlib.sha256(doc.encode()).hexdigest()[:24]
+
+
+def baseline_at(
+    axis: AxisParameters, Ts: float, specs: Any = None, *, cache: dict[str, Any] | None = None
+) -> tuple[dict[str, float], control.StateSpace, control.StateSpace]:
+    """The PI baseline at one point: tuned gains and its discrete controllers.
+
+    ``tune_pi`` with the point's specs (``specs_from_axis`` unless the table fixed
+    them) and ``tune_position_p`` with the position specs; then the same
+    discretization as the design's baseline (Tustin, prewarped at crossover).  The
+    tuned gains are memoized by point (and stored in ``cache`` when given).
+    """
+    from ..synthesis.reduce import crossover_frequency
+    from ..synthesis.specs import specs_from_axis
+    from ..workflow.design import position_specs
+    from .baseline import pi_controller, tune_pi, tune_position_p
+
+    specs = specs or specs_from_axis(axis)
+    key = _baseline_key(axis, specs)
+    gains = None
+    if cache is not None and key in cache:
+        gains = tuple(cache[key])
+    elif key in _BASELINE_MEMO:
+        gains = _BASELINE_MEMO[key]
+    if gains is None:
+        kp, ki, _ = tune_pi(axis, specs)
+        kpp, _ = tune_position_p(axis, pi_controller(kp, ki), position_specs(specs))
+        gains = (kp, ki, kpp)
+    _BASELINE_MEMO[key] = gains
+    if cache is not None:
+        cache[key] = list(gains)
+    kp, ki, kpp = gains
+    Cv = pi_controller(kp, ki)
+    wc = crossover_frequency(control.series(control.ss(Cv), axis_ss(axis)[0, 0]))
+    Cvd = sos_ss(discretize(Cv, Ts, prewarp=min(wc, 0.9 * math.pi / Ts)), Ts)
+    Cpd = sos_ss(discretize(control.tf([kpp], [1.0]), Ts), Ts)
+    return {"kp": kp, "ki": ki, "kp_position": kpp}, Cvd, Cpd
+
+
+#: Metrics compared between the schedule and the PI baseline: (label, loop, field, better).
+COMPARED = (
+    ("link settling [1/f_ar]", "velocity", "link_settling_far", "lower"),
+    ("zeta_min", "velocity", "zeta_min", "higher"),
+    ("load IAE [rad]", "velocity", "load_iae", "lower"),
+    ("disk margin (velocity)", "velocity", "disk_margin", "higher"),
+    ("disk margin (position)", "position", "disk_margin", "higher"),
+    ("load IAE position [rad s]", "position", "load_iae", "lower"),
+)
+
+
+def _metric(rec: Mapping[str, Any], loop: str, name: str) -> float:
+    v = rec[loop].get(name)
+    if v is None:
+        return math.inf if name in ("link_settling_far", "load_iae") else math.nan
+    if isinstance(v, str):
+        return math.inf if v == "inf" else -math.inf
+    return float(v)
+
+
+def compare_baseline(grid: list[dict[str, Any]]) -> dict[str, Any]:
+    """Point by point: where the H-infinity schedule beats the PI baseline and where not."""
+    out: dict[str, Any] = {}
+    for label, loop, name, better in COMPARED:
+        wins, losses = [], []
+        for rec in grid:
+            if not rec.get("metrics") or not rec.get("baseline", {}).get("metrics"):
+                continue
+            h = _metric(rec["metrics"], loop, name)
+            b = _metric(rec["baseline"]["metrics"], loop, name)
+            if not (math.isfinite(h) or math.isfinite(b)):
+                continue
+            hw = h < b if better == "lower" else h > b
+            (wins if hw else losses).append(
+                {
+                    "index": rec["point"]["index"],
+                    "params": rec["point"]["params"],
+                    "hinf": _num(h),
+                    "pi": _num(b),
+                }
+            )
+        out[label] = {"loop": loop, "field": name, "better": better, "hinf_better": wins, "pi_better": losses}
+    return out
+
+
+# ---------------------------------------------------------------------------
+# the whole run
+# ---------------------------------------------------------------------------
+
+
+@dataclass
+class VerifyResult:
+    """Everything a verification run measured.
+
+    Attributes
+    ----------
+    table_path : str
+    table : ScheduleTable
+        The table as read from disk.
+    config : VerifyConfig
+    refine : int
+    quick : bool
+    grid : list of dict
+        One record per grid point: ``point``, ``status``, ``metrics`` (both loops),
+        ``gamma``, ``box``, ``delay``, ``baseline``.
+    mesh : list of dict
+        One record per mesh point: ``point``, ``metrics`` or ``error``.
+    moving : dict
+        Check 4 (see :func:`moving_parameter`); ``{"skipped": ...}`` when not run.
+    comparison : dict
+        :func:`compare_baseline`.
+    checks : list of Check
+        Every evaluated check (H-infinity and, informational, PI baseline).
+    notes : list of str
+        Checks that could not be run and why.
+    worst : dict
+        The point with the smallest relative slack over the loop checks.
+    elapsed : dict of str to float
+        Seconds per stage.
+    """
+
+    table_path: str
+    table: ScheduleTable
+    config: VerifyConfig
+    refine: int
+    quick: bool
+    grid: list[dict[str, Any]] = field(default_factory=list)
+    mesh: list[dict[str, Any]] = field(default_factory=list)
+    moving: dict[str, Any] = field(default_factory=dict)
+    comparison: dict[str, Any] = field(default_factory=dict)
+    checks: list[Check] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    worst: dict[str, Any] = field(default_factory=dict)
+    elapsed: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def failed(self) -> list[Check]:
+        """The failed checks that count (not the informational ones)."""
+        return [c for c in self.checks if not c.passed and not c.informational]
+
+    @property
+    def passed(self) -> bool:
+        return not self.failed
+
+    def check_summary(self) -> list[dict[str, Any]]:
+        """Per check name: how many points, how many failed, the worst value and where."""
+        groups: dict[str, list[Check]] = {}
+        for c in self.checks:
+            groups.setdefault(c.name, []).append(c)
+        out = []
+        for name, cs in groups.items():
+            w = min(cs, key=lambda c: (c.slack, -c.value if c.relation == "stable" else 0.0))
+            out.append(
+                {
+                    "name": name,
+                    "evaluated": len(cs),
+                    "failed": sum(not c.passed for c in cs),
+                    "informational": cs[0].informational,
+                    "relation": cs[0].relation,
+                    "limit": _num(cs[0].limit),
+                    "worst_value": _num(w.value),
+                    "worst_at": None if w.point is None else w.point.as_dict(),
+                    "worst_label": w.where(),
+                }
+            )
+        return out
+
+    def to_json(self) -> dict[str, Any]:
+        """Every number, JSON-ready (time series are left out; see the report's ``moving.npz``)."""
+        moving = {k: v for k, v in self.moving.items() if k != "cases"}
+        if "cases" in self.moving:
+            moving["cases"] = {
+                k: {kk: vv for kk, vv in v.items() if kk != "series"} for k, v in self.moving["cases"].items()
+            }
+        t = self.table
+        return _jsonable(
+            {
+                "table": self.table_path,
+                "passed": self.passed,
+                "settings": {"refine": self.refine, "quick": self.quick, "config": self.config.as_dict()},
+                "table_info": {
+                    "method": t.method,
+                    "sample_time": t.sample_time,
+                    "parameter_names": list(t.parameter_names),
+                    "axes": {n: np.asarray(t.axes[n]).tolist() for n in t.parameter_names},
+                    "created_by": t.provenance.get("created_by", ""),
+                },
+                "checks": self.check_summary(),
+                "failed": [c.as_dict() for c in self.failed],
+                "baseline_failed": [c.as_dict() for c in self.checks if c.informational and not c.passed],
+                "notes": self.notes,
+                "worst": self.worst,
+                "grid": self.grid,
+                "mesh": self.mesh,
+                "moving": moving,
+                "comparison": self.comparison,
+                "elapsed_s": self.elapsed,
+            }
+        )
+
+
+def _progress(items: list[Any], desc: str, enabled: bool) -> Iterator[Any]:
+    if not enabled:
+        yield from items
+        return
+    from tqdm import tqdm
+
+    yield from tqdm(items, desc=desc, unit="pt", file=sys.stderr, disable=None, leave=False)
+
+
+def _worst_point(checks: Iterable[Check]) -> dict[str, Any]:
+    loop_checks_ = [c for c in checks if c.point is not None and c.point.kind in ("grid", "mesh")]
+    loop_checks_ = [
+        c
+        for c in loop_checks_
+        if len(c.name.split("/")) == 3
+        and c.name.split("/")[0] in ("grid", "mesh")
+        and c.name.split("/")[1] in _LOOPS
+        and not c.name.endswith("gamma_ratio")
+    ]
+    if not loop_checks_:
+        return {}
+    w = min(loop_checks_, key=lambda c: c.slack)
+    return {
+        "check": w.name,
+        "slack": _num(w.slack),
+        "point": w.point.as_dict(),
+        "label": w.point.label(),
+        "value": _num(w.value),
+        "limit": _num(w.limit),
+    }
+
+
+def verify_table(
+    table_path: str | os.PathLike[str],
+    *,
+    refine: int = 4,
+    config: VerifyConfig | None = None,
+    quick: bool = False,
+    baseline_cache: dict[str, Any] | None = None,
+    progress: bool = True,
+) -> VerifyResult:
+    """Run every check on the table at ``table_path`` (read back from disk).
+
+    Parameters
+    ----------
+    table_path : path
+        The HDF5 schedule table.
+    refine : int
+        Mesh refinement ``N >= 1`` (``N - 1`` extra points per cell edge; 1: none).
+    config : VerifyConfig, optional
+        Thresholds and settings (default :func:`load_config`).
+    quick : bool
+        Skip the uncertainty-box search and the moving-parameter simulation.
+    baseline_cache : dict, optional
+        Tuned PI gains by point (read and updated).
+    progress : bool
+        Show tqdm progress bars (on a terminal).
+
+    Raises
+    ------
+    TableFormatError
+        If the file is not a valid schedule table.
+    LpvHinfError
+        On any other bad input (e.g. ``refine < 1``).
+    """
+    if isinstance(refine, bool) or not isinstance(refine, (int, np.integer)) or refine < 1:
+        raise LpvHinfError(f"--refine must be an integer >= 1, got {refine!r}")
+    refine = int(refine)
+    cfg = config or load_config()
+    th = cfg.thresholds
+    table = read_table(table_path)
+    schedule = Schedule.from_table(table, validate=False)
+    plant = PlantModel(table)
+    Ts = table.sample_time
+    res = VerifyResult(str(table_path), table, cfg, refine, quick)
+    status = np.asarray(table.status)
+    t0 = time.perf_counter()
+
+    try:
+        recipe, why = design_recipe(table)
+    except LpvHinfError as exc:
+        recipe, why = None, str(exc)
+        res.checks.append(Check("grid/gamma/recipe", None, math.nan, math.nan, "<=", False, note=why))
+    if recipe is None:
+        res.notes.append(f"gamma re-check not run: {why}")
+
+    # 1. grid points ------------------------------------------------------
+    node_ctrl: dict[tuple[int, ...], tuple[control.StateSpace, control.StateSpace]] = {}
+    for pt in _progress(grid_point_list(table), "grid points", progress):
+        idx = pt.index
+        axis = plant.at_index(idx)
+        far = f_ar_hz(axis)
+        rec: dict[str, Any] = {"point": pt.as_dict(), "f_ar_hz": far, "status": int(status[idx])}
+        if status[idx] != 0:
+            reason = str(table.status_reason[idx])
+            rec["status_reason"] = reason
+            res.checks.append(
+                Check("grid/status", pt, 1.0, 0.0, "<=", False, note=f"design failed: {reason}")
+            )
+            res.grid.append(rec)
+            continue
+        Cv, Cp = _controllers(schedule, pt.params)
+        node_ctrl[idx] = (Cv, Cp)
+        rec["metrics"], checks = _evaluate_point("grid", pt, axis, Cv, Cp, Ts, far, th, th.link_settling_grid)
+        res.checks += checks
+        if recipe is not None:
+            try:
+                g = gamma_recheck(table, recipe, idx, axis)
+            except LpvHinfError as exc:
+                res.checks.append(
+                    Check("grid/gamma", pt, math.nan, 1 + th.gamma_rtol, "<=", False, note=str(exc))
+                )
+            else:
+                rec["gamma"] = g
+                for lp in _LOOPS:
+                    r = g[lp]["ratio"]
+                    note = f"||T_wz|| = {_fmt(g[lp]['norm'])}, gamma = {_fmt(g[lp]['gamma'])}"
+                    ok = bool(np.isfinite(r) and r <= 1 + th.gamma_rtol)
+                    res.checks.append(
+                        Check(f"grid/{lp}/gamma_ratio", pt, r, 1 + th.gamma_rtol, "<=", ok, note=note)
+                    )
+        d = delay_check(axis, Cv, Cp, Ts)
+        rec["delay"] = d
+        for lp in _LOOPS:
+            rho = d[f"{lp}_radius"]
+            res.checks.append(Check(f"delay/{lp}/stable", pt, rho, 1.0, "stable", rho < 1.0))
+            if rho < 1.0:
+                dm = d[f"{lp}_disk_margin"]
+                res.checks.append(
+                    Check(
+                        f"delay/{lp}/disk_margin",
+                        pt,
+                        dm,
+                        th.delay_disk_margin,
+                        ">=",
+                        dm >= th.delay_disk_margin,
+                    )
+                )
+        res.grid.append(rec)
+    res.elapsed["grid"] = time.perf_counter() - t0
+
+    # 2. between grid points -----------------------------------------------
+    t1 = time.perf_counter()
+    pts = mesh_points(table, refine)
+    for pt in _progress(pts, "mesh points", progress):
+        rec = {"point": pt.as_dict()}
+        axis = plant.at(pt.params)
+        far = f_ar_hz(axis)
+        rec["f_ar_hz"] = far
+        try:
+            Cv, Cp = _controllers(schedule, pt.params)
+        except LpvHinfError as exc:  # the cell needs a failed grid point
+            rec["error"] = str(exc)
+            res.mesh.append(rec)
+            continue
+        rec["metrics"], checks = _evaluate_point("mesh", pt, axis, Cv, Cp, Ts, far, th, th.link_settling_mesh)
+        res.checks += checks
+        res.mesh.append(rec)
+    skipped = sum("error" in r for r in res.mesh)
+    if skipped:
+        res.notes.append(f"{skipped} mesh point(s) not checked: their cell needs a failed grid point")
+    if refine <= 1:
+        res.notes.append("no mesh between grid points (--refine 1)")
+    res.elapsed["mesh"] = time.perf_counter() - t1
+
+    # 3. uncertainty box -----------------------------------------------------
+    t2 = time.perf_counter()
+    if quick:
+        res.notes.append("--quick: uncertainty-box search and moving-parameter simulation skipped")
+    else:
+        by_index = {tuple(r["point"]["index"]): r for r in res.grid}
+        for pt in _progress(
+            [p for p in grid_point_list(table) if p.index in node_ctrl], "uncertainty box", progress
+        ):
+            Cv, Cp = node_ctrl[pt.index]
+            b = box_search(plant.at_index(pt.index), Cv, Cp, Ts, cfg.box)
+            by_index[pt.index]["box"] = b
+            rho = max(b["velocity_radius"], b["position_radius"])
+            res.checks.append(
+                Check("box/stable", pt, rho, 1.0, "stable", bool(b["stable"]), note=_box_note(b))
+            )
+            if b["stable"]:
+                res.checks.append(
+                    Check(
+                        "box/disk_margin",
+                        pt,
+                        b["worst_score"],
+                        th.box_disk_margin,
+                        ">=",
+                        b["worst_score"] >= th.box_disk_margin,
+                        note=_box_note(b),
+                    )
+                )
+    res.elapsed["box"] = time.perf_counter() - t2
+
+    # 4. moving parameter ---------------------------------------------------
+    t3 = time.perf_counter()
+    if quick:
+        res.moving = {"skipped": "--quick"}
+    elif not node_ctrl:
+        res.moving = {"skipped": "no grid point with a controller"}
+    else:
+        res.moving = moving_parameter(schedule, plant, cfg.moving, progress=progress)
+        if "skipped" in res.moving:
+            res.notes.append(f"moving-parameter simulation not run: {res.moving['skipped']}")
+        res.checks += moving_checks(res.moving, th, cfg.moving)
+    res.elapsed["moving"] = time.perf_counter() - t3
+
+    # 6. baseline -----------------------------------------------------------
+    t4 = time.perf_counter()
+    if cfg.baseline:
+        specs = recipe.specs if recipe is not None else None
+        for rec in _progress([r for r in res.grid if r.get("metrics")], "PI baseline", progress):
+            p = rec["point"]
+            pt = Point("grid", tuple(p["index"]), p["params"])
+            axis = plant.at_index(pt.index)
+            try:
+                gains, Cv, Cp = baseline_at(axis, Ts, specs, cache=baseline_cache)
+            except LpvHinfError as exc:
+                rec["baseline"] = {"error": str(exc)}
+                continue
+            mrec, checks = _evaluate_point(
+                "baseline",
+                pt,
+                axis,
+                Cv,
+                Cp,
+                Ts,
+                rec["f_ar_hz"],
+                th,
+                th.link_settling_grid,
+                informational=True,
+            )
+            rec["baseline"] = {"gains": gains, "metrics": mrec}
+            res.checks += checks
+        res.comparison = compare_baseline(res.grid)
+    else:
+        res.notes.append("PI baseline not run (baseline.enabled = false)")
+    res.elapsed["baseline"] = time.perf_counter() - t4
+    res.worst = _worst_point(res.checks)
+    res.elapsed["total"] = time.perf_counter() - t0
+    return res
+
+
+def _evaluate_point(
+    scope: str,
+    pt: Point,
+    axis: AxisParameters,
+    Cv: control.StateSpace,
+    Cp: control.StateSpace,
+    Ts: float,
+    far: float,
+    th: Thresholds,
+    settling: float,
+    *,
+    informational: bool = False,
+) -> tuple[dict[str, Any] | None, list[Check]]:
+    """Metrics record and loop checks at one point (a failed ``metrics`` check if they cannot be computed)."""
+    try:
+        m = point_metrics(axis, Cv, Cp, Ts)
+        radius = {lp: _radius(axis, Cv, Cp, Ts, lp) for lp in _LOOPS}
+    except (ArithmeticError, np.linalg.LinAlgError) as exc:
+        note = f"metrics could not be computed ({type(exc).__name__}: {str(exc).strip()[:120]})"
+        return None, [Check(f"{scope}/metrics", pt, math.nan, math.nan, "<=", False, informational, note)]
+    checks = loop_checks(scope, pt, m, far, th, settling=settling, radius=radius, informational=informational)
+    return metrics_record(m, far), checks
+
+
+def _box_note(b: Mapping[str, Any]) -> str:
+    w = ", ".join(f"{k} {v['relative']:+.0%}" for k, v in b["worst"].items())
+    return f"worst in {b['worst_loop']} loop at {w or 'nominal'} ({b['evaluations']} evaluations)"
+
+
+def loops_at(result: VerifyResult, point: Mapping[str, Any]) -> dict[str, Any]:
+    """The discrete closed loops at a checked point, rebuilt from the table (for figures)."""
+    table = result.table
+    schedule = Schedule.from_table(table, validate=False)
+    plant = PlantModel(table)
+    params = dict(point["params"])
+    axis = plant.at_index(tuple(point["index"])) if point["kind"] == "grid" else plant.at(params)
+    Cv, Cp = _controllers(schedule, params)
+    Ts = table.sample_time
+    return {
+        "axis": axis,
+        "velocity": velocity_loop(axis, Cv, Ts=Ts),
+        "position": position_loop(axis, Cv, Cp, Ts=Ts),
+        "controllers": (Cv, Cp),
+    }
+
+
+def run_verify(
+    table_path: str | os.PathLike[str],
+    *,
+    refine: int = 4,
+    report: str | os.PathLike[str] | None = None,
+    config: str | os.PathLike[str] | None = None,
+    quick: bool = False,
+) -> int:
+    """``lpv-hinf verify``: run :func:`verify_table`, print the summary, write the report.
+
+    Returns
+    -------
+    int
+        0 when every check passes, 1 when any fails.
+
+    Raises
+    ------
+    LpvHinfError
+        Bad input (the command line turns it into exit code 2): an unreadable or
+        invalid table, a bad config file, ``refine < 1``, a report path that is a file.
+    """
+    from .report import summary_text, write_report
+
+    cfg = load_config(config)
+    rdir = None
+    cache: dict[str, Any] | None = None
+    if report is not None:
+        rdir = Path(report)
+        if rdir.exists() and not rdir.is_dir():
+            raise LpvHinfError(f"--report {rdir}: exists and is not a directory")
+        cache_path = rdir / "baseline_cache.json"
+        cache = {}
+        if cache_path.is_file():
+            try:
+                cache = json.loads(cache_path.read_text())
+            except (OSError, json.JSONDecodeError):
+                cache = {}
+    result = verify_table(table_path, refine=refine, config=cfg, quick=quick, baseline_cache=cache)
+    print(summary_text(result))
+    if rdir is not None:
+        paths = write_report(result, rdir)
+        if cache is not None:
+            (rdir / "baseline_cache.json").write_text(json.dumps(cache, indent=1))
+        print(f"report: {paths['html']} (JSON {paths['json']}, {len(paths['figures'])} figures)")
+    return 0 if result.passed else 1

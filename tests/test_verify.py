@@ -1,0 +1,517 @@
+"""Verification of schedule tables (lpv_hinf.analysis.verify, lpv_hinf.analysis.report, docs/verification.md).
+
+The tables are built by hand (write_table) from a PI velocity controller and a
+proportional position controller on the paper's axis, so that every case is
+cheap and its outcome is known in advance:
+
+* ``pi``: passes every default threshold (the DESIGN.md PI, kp = 0.8 A s/rad,
+  ki = 0.3 rad/s, position gain tuned once by tune_position_p);
+* ``flip``: the velocity controller of one grid point with its sign flipped
+  (positive feedback, unstable at that point only);
+* ``split``: the same controller at every node, but the gain distributed over
+  two sections differently at neighbouring nodes (x20 / x0.05 and x0.05 / x20),
+  so each node is exactly the PI while the interpolated coefficients between
+  them multiply the gain by about 100 (unstable between the points);
+* ``hot``: a velocity gain close to the stability limit, stable at the nodes but
+  not over the uncertainty box.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+
+from lpv_hinf.analysis import verify as V
+from lpv_hinf.analysis.baseline import pi_controller
+from lpv_hinf.analysis.loops import position_loop
+from lpv_hinf.analysis.metrics import simulate
+from lpv_hinf.analysis.norms import hinf_norm
+from lpv_hinf.cli import main
+from lpv_hinf.implement.discrete import discretize, sos_ss
+from lpv_hinf.implement.scheduler import Schedule
+from lpv_hinf.implement.table import ScheduleTable, read_table, write_table
+from lpv_hinf.model.axis import axis_ss
+from lpv_hinf.synthesis.genplant import mixed_sensitivity_plant
+from lpv_hinf.synthesis.specs import specs_from_axis
+from lpv_hinf.synthesis.weights import standard_weights
+from lpv_hinf.workflow.design import INTEGRATOR_SHIFT_RATIO, DesignOptions, position_plant_tf, position_specs
+
+TS = 5e-4
+KP, KI = 0.8, 0.3  # DESIGN.md's PI on the paper axis
+KPP = 10.34  # tune_position_p(paper axis, PI, position specs), rounded
+JL = (1300.0, 1800.0)
+STIFF = (2.0e6, 2.8e6)
+
+# small settings that keep every run short
+FAST = """
+[box]
+samples = 2
+optimizer_evaluations = 6
+[moving]
+trajectory_duration = 2.0
+sweep_duration = 2.0
+period = 1.0
+ramp_time = 0.2
+[baseline]
+enabled = false
+"""
+
+
+@pytest.fixture(scope="module")
+def axis():
+    from lpv_hinf.examples import load_example
+
+    return load_example("paper").axis
+
+
+def _sections(kp: float, ki: float, split: float | None = None) -> np.ndarray:
+    """PI section and a fast low-pass section (2000 rad/s); ``split`` moves gain between them."""
+    pi = discretize(pi_controller(kp, ki), TS)[0]
+    lp = discretize(control.tf([2000.0], [1.0, 2000.0]), TS)[0]
+    if split is not None:
+        pi = pi.copy()
+        lp = lp.copy()
+        pi[:3] *= split
+        lp[:3] /= split
+    return np.array([pi, lp])
+
+
+def _gamma_data(axis, jl: float, k: float, kp: float, ki: float, kpp: float) -> dict[str, float]:
+    """The closed-loop ||T_wz|| of the PI / P controllers with the standard weights, computed here
+    independently of lpv_hinf.analysis.verify (same recipe as the design)."""
+    ax = axis.with_(link_inertia=jl, stiffness=k)
+    specs = specs_from_axis(ax)
+    G = control.tf(axis_ss(ax)[0, 0])
+    W = standard_weights(specs)
+    P = mixed_sensitivity_plant(G, W.WS, W.WT, W.WU, W.Wd)
+    nv = hinf_norm(control.ss(P.sys.lft(control.ss(pi_controller(kp, ki)), 1, 1)))[0]
+    ps = position_specs(specs)
+    Gp = position_plant_tf(ax, pi_controller(kp, ki), integrator_shift=INTEGRATOR_SHIFT_RATIO / ps.rise_time)
+    Wp = standard_weights(ps)
+    Pp = mixed_sensitivity_plant(Gp, Wp.WS, Wp.WT, Wp.WU, Wp.Wd)
+    npos = hinf_norm(control.ss(Pp.sys.lft(control.ss(control.tf([kpp], [1.0])), 1, 1)))[0]
+    return {"velocity": nv, "position": npos}
+
+
+def make_table(
+    path: Path,
+    axis,
+    *,
+    jl=JL,
+    stiff=STIFF,
+    kp: float = KP,
+    ki: float = KI,
+    kpp: float = KPP,
+    mutate=None,
+    gamma_factor: float | None = None,
+) -> Path:
+    """Write a gridded table with the PI / P controllers at every node.
+
+    ``mutate(index, velocity_sections) -> sections`` changes a node's velocity
+    controller; ``gamma_factor`` stores gamma = norm * factor and the recipe
+    (standard weights) so that the gamma re-check runs.
+    """
+    shape = (len(jl), len(stiff))
+    vs = np.zeros(shape + (2, 6))
+    ps = np.zeros(shape + (1, 6))
+    pos = discretize(control.tf([kpp], [1.0]), TS)
+    for idx in np.ndindex(*shape):
+        s = _sections(kp, ki)
+        vs[idx] = mutate(idx, s) if mutate else s
+        ps[idx] = pos
+    mesh = np.meshgrid(np.array(jl), np.array(stiff), indexing="ij")
+    plant = axis.as_dict(include_limits=True)
+    plant["link_inertia"] = mesh[0]
+    plant["stiffness"] = mesh[1]
+    point_data: dict[str, np.ndarray] = {}
+    provenance = {"created_by": "tests/test_verify.py"}
+    if gamma_factor is not None:
+        gv, gp = np.zeros(shape), np.zeros(shape)
+        for idx in np.ndindex(*shape):
+            g = _gamma_data(axis, jl[idx[0]], stiff[idx[1]], kp, ki, kpp)
+            gv[idx], gp[idx] = g["velocity"] * gamma_factor, g["position"] * gamma_factor
+        point_data.update({"velocity/gamma": gv, "position/gamma": gp})
+        # the delivered continuous controllers: kp (s + ki) / s and kpp, [re, im] rows (NaN padded)
+        point_data["velocity/continuous_zeros"] = np.tile([[-ki, 0.0]], shape + (1, 1))
+        point_data["velocity/continuous_poles"] = np.tile([[0.0, 0.0]], shape + (1, 1))
+        point_data["velocity/continuous_gain"] = np.full(shape, kp)
+        point_data["position/continuous_zeros"] = np.full(shape + (1, 2), np.nan)
+        point_data["position/continuous_poles"] = np.full(shape + (1, 2), np.nan)
+        point_data["position/continuous_gain"] = np.full(shape, kpp)
+        provenance["weights"] = "standard"
+        provenance["options"] = json.dumps(dataclasses.asdict(DesignOptions(weights="standard")))
+        provenance["specs"] = json.dumps("derived from each point's axis (docs/specs.md)")
+    t = ScheduleTable.gridded(
+        sample_time=TS,
+        parameter_names=("link_inertia", "stiffness"),
+        axes={"link_inertia": np.array(jl, float), "stiffness": np.array(stiff, float)},
+        plant=plant,
+        velocity_sos=vs,
+        position_sos=ps,
+        point_data=point_data,
+        provenance=provenance,
+    )
+    write_table(path, t)
+    return path
+
+
+def cfg_file(tmp_path: Path, extra: str = "", name: str = "cfg.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(FAST + "\n" + extra)
+    return p
+
+
+def run_cli(capsys, *args: str) -> tuple[int, str, str]:
+    code = main(["verify", *args])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+@pytest.fixture(scope="module")
+def pi_path(tmp_path_factory, axis) -> Path:
+    return make_table(tmp_path_factory.mktemp("pi") / "pi.h5", axis, gamma_factor=1.02)
+
+
+# ---------------------------------------------------------------------------
+# configuration
+# ---------------------------------------------------------------------------
+
+
+def test_defaults_file_matches_dataclass():
+    cfg = V.load_config()
+    assert cfg.thresholds == V.Thresholds()
+    assert cfg.box == V.BoxSettings()
+    assert cfg.moving == V.MovingSettings()
+    assert cfg.baseline is True
+    th = cfg.thresholds
+    assert (th.disk_margin, th.sensitivity_peak, th.zeta_min, th.overshoot) == (0.4, 2.0, 0.2, 0.1)
+    assert (th.link_settling_grid, th.link_settling_mesh) == (2.0, 2.5)
+
+
+def test_config_override_and_unknown_key(tmp_path, capsys, pi_path):
+    p = tmp_path / "c.toml"
+    p.write_text("[thresholds]\ndisk_margin = 0.7\n[box]\ndamping = 0.1\n")
+    cfg = V.load_config(p)
+    assert cfg.thresholds.disk_margin == 0.7 and cfg.thresholds.zeta_min == 0.2
+    assert cfg.box.relative["damping"] == 0.1 and cfg.box.relative["link_inertia"] == 0.3
+    p.write_text("[thresholds]\ndisk_margn = 0.7\n")
+    with pytest.raises(V.VerifyConfigError, match="thresholds.disk_margn"):
+        V.load_config(p)
+    code, out, err = run_cli(capsys, str(pi_path), "--config", str(p))
+    assert code == 2
+    assert err.count("\n") == 1 and "unknown key 'thresholds.disk_margn'" in err
+    p.write_text("[moving]\nperiod = -1\n")
+    with pytest.raises(V.VerifyConfigError, match="moving.period"):
+        V.load_config(p)
+    p.write_text("[nope]\nx = 1\n")
+    with pytest.raises(V.VerifyConfigError, match=r"unknown table \[nope\]"):
+        V.load_config(p)
+
+
+def test_bad_input_exit_2(tmp_path, capsys, pi_path):
+    # a truncated table
+    data = pi_path.read_bytes()
+    bad = tmp_path / "truncated.h5"
+    bad.write_bytes(data[: len(data) // 3])
+    code, out, err = run_cli(capsys, str(bad))
+    assert code == 2
+    assert err.startswith("lpv-hinf: error: ") and err.count("\n") == 1
+    assert str(bad) in err and "truncated or corrupted" in err
+    # not HDF5 at all, a missing file, a bad --refine
+    junk = tmp_path / "junk.h5"
+    junk.write_text("hello")
+    code, _, err = run_cli(capsys, str(junk))
+    assert code == 2 and "not an HDF5 file" in err
+    code, _, err = run_cli(capsys, str(tmp_path / "missing.h5"))
+    assert code == 2 and "no such file" in err
+    code, _, err = run_cli(capsys, str(pi_path), "--refine", "0")
+    assert code == 2 and "--refine" in err and err.count("\n") == 1
+
+
+# ---------------------------------------------------------------------------
+# grid points, mesh, gamma
+# ---------------------------------------------------------------------------
+
+
+def test_passing_table_exit_0(tmp_path, capsys, pi_path):
+    code, out, err = run_cli(
+        capsys, str(pi_path), "--refine", "2", "--quick", "--config", str(cfg_file(tmp_path))
+    )
+    assert code == 0, out
+    assert "PASSED" in out
+    for name in (
+        "grid/velocity/stable",
+        "grid/velocity/disk_margin",
+        "grid/velocity/gamma_ratio",
+        "grid/position/gamma_ratio",
+        "mesh/velocity/stable",
+        "delay/velocity/stable",
+    ):
+        assert name in out
+
+
+def test_gamma_recheck_pass_and_fail(tmp_path, axis, pi_path):
+    cfg = V.load_config(cfg_file(tmp_path))
+    res = V.verify_table(pi_path, refine=1, config=cfg, quick=True, progress=False)
+    ratios = [c for c in res.checks if c.name.endswith("gamma_ratio")]
+    assert len(ratios) == 8 and all(c.passed for c in ratios)
+    assert all(abs(c.value - 1 / 1.02) < 1e-6 for c in ratios)  # both sides computed the same norm
+    rec = res.grid[0]["gamma"]["velocity"]
+    assert rec["norm"] == pytest.approx(rec["gamma"] / 1.02, rel=1e-6)
+    low = make_table(tmp_path / "low.h5", axis, gamma_factor=0.5)  # gamma claims half the true norm
+    res = V.verify_table(low, refine=1, config=cfg, quick=True, progress=False)
+    bad = {c.name for c in res.failed}
+    assert bad == {"grid/velocity/gamma_ratio", "grid/position/gamma_ratio"}
+    assert all(c.value == pytest.approx(2.0, rel=1e-6) for c in res.failed)
+
+
+def test_destabilised_grid_point_is_named(tmp_path, capsys, axis):
+    def flip(idx, s):
+        if idx == (1, 0):
+            s = s.copy()
+            s[0, :3] *= -1.0  # sign flip: positive feedback
+        return s
+
+    path = make_table(tmp_path / "flip.h5", axis, mutate=flip)
+    rep = tmp_path / "report"
+    code, out, err = run_cli(
+        capsys,
+        str(path),
+        "--refine",
+        "2",
+        "--quick",
+        "--config",
+        str(cfg_file(tmp_path)),
+        "--report",
+        str(rep),
+    )
+    assert code == 1
+    line = "FAIL grid/velocity/stable at grid (1, 0) (link_inertia=1800, stiffness=2e+06)"
+    assert line in out
+    assert "FAIL grid/position/stable at grid (1, 0)" in out
+    failed_grid = {ln.split(" at ")[1].split(":")[0] for ln in out.splitlines() if "FAIL grid/" in ln}
+    assert failed_grid == {"grid (1, 0) (link_inertia=1800, stiffness=2e+06)"}
+    # the report: JSON with every point, figures, one self-contained HTML page with the failures
+    doc = json.loads((rep / "verify.json").read_text())
+    assert doc["passed"] is False and len(doc["grid"]) == 4 and len(doc["mesh"]) == 5
+    assert any(f["name"] == "grid/velocity/stable" and f["point"]["index"] == [1, 0] for f in doc["failed"])
+    html = (rep / "report.html").read_text()
+    assert html.count("data:image/png;base64,") >= 8 and '<img src="heat_' not in html
+    assert "grid/velocity/stable" in html and "Failed checks" in html
+    for stem in ("disk_margin", "sensitivity_peak", "zeta_min", "link_settling", "load_iae"):
+        assert (rep / f"heat_{stem}.png").stat().st_size > 1000
+    assert (rep / "worst_bode.png").exists() and (rep / "worst_steps.png").exists()
+    assert doc["worst"]["point"]["index"] == [1, 0]
+    ver = read_table(rep / "verified_table.h5").verification
+    assert ver["failed_checks"][1, 0] > 0 and ver["failed_checks"][0, 0] == 0
+
+
+def test_interpolation_failure_between_points(tmp_path, capsys, axis):
+    def split(idx, s):
+        return _sections(KP, KI, split=20.0 if (idx[0] + idx[1]) % 2 == 0 else 0.05)
+
+    path = make_table(tmp_path / "split.h5", axis, mutate=split)
+    # every node holds exactly the PI (the two gains multiply to 1) ...
+    sched = Schedule.load(path)
+    k = sched.controller_at("velocity", link_inertia=JL[0], stiffness=STIFF[0]).sos
+    assert np.allclose(
+        control.tf(sos_ss(k, TS)).num[0][0], control.tf(sos_ss(_sections(KP, KI), TS)).num[0][0]
+    )
+    code, out, err = run_cli(
+        capsys, str(path), "--refine", "2", "--quick", "--config", str(cfg_file(tmp_path))
+    )
+    assert code == 1
+    assert "FAIL grid/" not in out  # ... and passes there,
+    assert (
+        "FAIL mesh/velocity/stable at mesh (1, 0) (link_inertia=1550, stiffness=2e+06)" in out
+    )  # not between
+
+
+def test_mesh_points():
+    t = ScheduleTable.gridded(
+        sample_time=TS,
+        parameter_names=("link_inertia", "stiffness"),
+        axes={"link_inertia": np.array([1.0, 2.0, 4.0]), "stiffness": np.array([5.0])},
+        plant={},
+        velocity_sos=np.zeros((3, 1, 1, 6)),
+        position_sos=np.zeros((3, 1, 1, 6)),
+    )
+    ax = V.refined_axes(t, 4)
+    assert np.allclose(ax["link_inertia"], [1, 1.25, 1.5, 1.75, 2, 2.5, 3, 3.5, 4]) and ax[
+        "stiffness"
+    ].tolist() == [5]
+    pts = V.mesh_points(t, 4)
+    assert [p.params["link_inertia"] for p in pts] == [1.25, 1.5, 1.75, 2.5, 3.0, 3.5]
+    t2 = dataclasses.replace(
+        t, axes={"link_inertia": np.array([1.0, 2.0]), "stiffness": np.array([5.0, 7.0])}
+    )
+    assert len(V.mesh_points(t2, 3)) == 4 * 4 - 4  # all combinations of the refined axes but the nodes
+    assert V.mesh_points(t2, 1) == []
+
+
+# ---------------------------------------------------------------------------
+# uncertainty box and delay
+# ---------------------------------------------------------------------------
+
+
+def test_box_and_delay(tmp_path, axis):
+    Cv = sos_ss(_sections(KP, KI), TS)
+    Cp = sos_ss(discretize(control.tf([KPP], [1.0]), TS), TS)
+    box = V.BoxSettings(samples=3, optimizer_evaluations=8)
+    ok = V.box_search(axis, Cv, Cp, TS, box)
+    assert ok["stable"] and ok["worst_score"] > 0.4 and ok["evaluations"] >= 8
+    assert set(ok["worst"]) == {"link_inertia", "stiffness", "motor_inertia"}
+    assert V.box_search(axis, Cv, Cp, TS, box) == ok  # deterministic
+    d = V.delay_check(axis, Cv, Cp, TS)
+    assert d["velocity_radius"] < 1 and d["velocity_disk_margin"] > 0.2
+    # a velocity gain near the stability limit: stable at the node, unstable in the box
+    hot = sos_ss(_sections(KP * 40, KI), TS)
+    nominal = V._robust_eval(axis, hot, Cp, TS)
+    assert nominal["velocity_radius"] < 1
+    bad = V.box_search(axis, hot, Cp, TS, box)
+    assert not bad["stable"] and bad["worst"]["motor_inertia"]["relative"] < 0
+    assert V.delay_check(axis, hot, Cp, TS)["velocity_radius"] > 1
+
+
+def test_box_failure_named_by_verify(tmp_path, axis):
+    path = make_table(tmp_path / "hot.h5", axis, kp=KP * 40, jl=(1547.0,), stiff=(2.4e6,))
+    relax = (
+        "[thresholds]\ndisk_margin = 0.0\nsensitivity_peak = 1e9\nzeta_min = 0.0\novershoot = 1e9\n"
+        "link_settling_grid = inf\n"
+    )
+    cfg = V.load_config(cfg_file(tmp_path, relax))
+    res = V.verify_table(path, refine=1, config=cfg, quick=False, progress=False)
+    names = {c.name for c in res.failed}
+    assert "box/stable" in names and "delay/velocity/stable" in names
+    assert not any(n.startswith("grid/") for n in names), names
+    assert res.moving == {"skipped": "the link-inertia axis has a single value"}
+
+
+# ---------------------------------------------------------------------------
+# moving parameter
+# ---------------------------------------------------------------------------
+
+
+def test_cascade_simulation_matches_lti_loop(axis, pi_path):
+    """With frozen parameters and no saturation the runner + plant simulation is the discrete
+    position loop of lpv_hinf.analysis.loops (same sampled motor and link positions)."""
+    sched = Schedule.load(pi_path)
+    plant = V.PlantModel(read_table(pi_path))
+    n = 1601
+    t = TS * np.arange(n)
+    params = {"link_inertia": np.full(n, JL[0]), "stiffness": np.full(n, STIFF[0])}
+    sim = V.simulate_cascade(sched, plant, t, params, np.full(n, 0.05))
+    ax = plant.at({"link_inertia": JL[0], "stiffness": STIFF[0]})
+    loop = position_loop(
+        ax, sos_ss(_sections(KP, KI), TS), sos_ss(discretize(control.tf([KPP], [1.0]), TS), TS), Ts=TS
+    )
+    _, y = simulate(loop.sys, 0, (n - 1) * TS)
+    assert not sim["saturated"].any()
+    assert np.max(np.abs(sim["motor_position"] - 0.05 * y[loop.index("motor_position")])) < 1e-9
+    assert np.max(np.abs(sim["link_position"] - 0.05 * y[loop.index("link_position")])) < 1e-9
+
+
+def test_moving_plant_rescaling_is_exact(pi_path):
+    """The fast path (link row rescaled by Jl_ref / Jl) equals the model rebuilt at each inertia."""
+    plant = V.PlantModel(read_table(pi_path))
+    mp = V._MovingPlant(plant)
+    for jl, rate in ((1300.0, 0.0), (1750.0, 4000.0), (1412.5, -6000.0)):
+        p = {"link_inertia": jl, "stiffness": 2.3e6}
+        A, B = mp.matrices(p, rate)
+        A2, B2 = V._plant_matrices(plant.at(p), rate)
+        assert np.allclose(A, A2, rtol=1e-13, atol=0) and np.array_equal(B, B2)
+
+
+def test_moving_parameter_deterministic_with_figure(tmp_path, pi_path):
+    from lpv_hinf.analysis.report import moving_figure, plot_moving
+
+    cfg = V.load_config(cfg_file(tmp_path))
+    table = read_table(pi_path)
+    sched, plant = Schedule.from_table(table), V.PlantModel(table)
+    a = V.moving_parameter(sched, plant, cfg.moving, progress=False)
+    b = V.moving_parameter(sched, plant, cfg.moving, progress=False)
+    assert set(a["cases"]) == {"example", "sweep", "fast"}
+    for name in a["cases"]:
+        assert a["cases"][name]["metrics"] == b["cases"][name]["metrics"]
+        assert np.array_equal(
+            a["cases"][name]["series"]["motor_position"], b["cases"][name]["series"]["motor_position"]
+        )
+    m = a["cases"]["sweep"]["metrics"]
+    assert m["finite"] and m["growth"] < cfg.thresholds.moving_growth and m["twist_peak"] > 0
+    checks = V.moving_checks(a, cfg.thresholds, cfg.moving)
+    assert len(checks) == 6 and all(c.passed for c in checks), [c.describe() for c in checks]
+    jl = a["cases"]["sweep"]["series"]["link_inertia"]
+    assert jl.min() == pytest.approx(JL[0]) and jl.max() == pytest.approx(JL[1], rel=1e-3)
+    assert np.max(np.abs(np.diff(jl))) / TS == pytest.approx(a["mapping"]["rate_bound"], rel=1e-6)
+    ex = a["cases"]["example"]["series"]["link_inertia"]
+    assert JL[0] - 1e-6 <= ex.min() and ex.max() <= JL[1] + 1e-6
+    fig = moving_figure("sweep", a["cases"]["sweep"])
+    labels = [ln.get_label() for axx in fig.axes for ln in axx.get_lines()]
+    assert "motor" in labels and any(lb.startswith("link") for lb in labels) and "link inertia" in labels
+    p = plot_moving("sweep", a["cases"]["sweep"], tmp_path / "moving.png")
+    assert p.stat().st_size > 10000
+
+
+def test_moving_parameter_failure(tmp_path, axis):
+    def flip(idx, s):
+        s = s.copy()
+        s[0, :3] *= -1.0
+        return s
+
+    path = make_table(tmp_path / "flip_all.h5", axis, mutate=flip)
+    cfg = V.load_config(cfg_file(tmp_path))
+    table = read_table(path)
+    mv = V.moving_parameter(Schedule.from_table(table), V.PlantModel(table), cfg.moving, progress=False)
+    checks = V.moving_checks(mv, cfg.thresholds, cfg.moving)
+    failed = {c.name for c in checks if not c.passed and not c.informational}
+    # positive feedback runs the axis away at the current limit: the link never follows the reference
+    assert {"moving/example/settled_error", "moving/sweep/settled_error"} <= failed
+    sweep = mv["cases"]["sweep"]["metrics"]
+    assert sweep["saturated_fraction"] > 0.5 and sweep["link_error_settled"] > 10 * cfg.moving.amplitude
+
+
+# ---------------------------------------------------------------------------
+# baseline and report
+# ---------------------------------------------------------------------------
+
+
+def test_baseline_is_informational_and_cached(tmp_path, capsys, axis, monkeypatch):
+    path = make_table(tmp_path / "one.h5", axis, jl=(1547.0,), stiff=(2.4e6,))
+    cfg = cfg_file(tmp_path, "", name="c.toml")
+    cfg.write_text(cfg.read_text().replace("enabled = false", "enabled = true"))
+    rep = tmp_path / "rep"
+    code, out, _ = run_cli(
+        capsys, str(path), "--refine", "1", "--quick", "--config", str(cfg), "--report", str(rep)
+    )
+    assert code == 0, out
+    doc = json.loads((rep / "verify.json").read_text())
+    b = doc["grid"][0]["baseline"]
+    assert b["gains"]["kp"] > 0 and b["metrics"]["velocity"]["stable"] is True
+    assert "link settling [1/f_ar]" in doc["comparison"]
+    assert "H-infinity schedule vs PI baseline" in out and "baseline/velocity/disk_margin" in out
+    cache = json.loads((rep / "baseline_cache.json").read_text())
+    assert len(cache) == 1 and len(cache[next(iter(cache))]) == 3
+    # the second run takes the tuned gains from the report's cache (no tuning)
+    V._BASELINE_MEMO.clear()
+
+    def no_tuning(*args, **kwargs):
+        raise AssertionError("tune_pi called although the gains are cached")
+
+    monkeypatch.setattr("lpv_hinf.analysis.baseline.tune_pi", no_tuning)
+    code, _, _ = run_cli(
+        capsys, str(path), "--refine", "1", "--quick", "--config", str(cfg), "--report", str(rep)
+    )
+    assert code == 0
+    doc2 = json.loads((rep / "verify.json").read_text())
+    assert doc2["grid"][0]["baseline"]["gains"] == b["gains"]
+    # an informational failure never fails the run
+    res = V.VerifyResult("x", read_table(path), V.load_config(), 1, True)
+    res.checks.append(
+        V.Check("baseline/velocity/stable", None, 2.0, 1.0, "stable", False, informational=True)
+    )
+    assert res.passed and res.failed == []
