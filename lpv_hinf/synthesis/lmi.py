@@ -432,22 +432,11 @@ def hinfsyn_lmi(
     SynthesisError
         The reconstructed controller does not achieve the certified level.
     """
-    solver = str(solver).upper()
-    if solver not in SOLVERS:
-        raise SolverError(f"unknown solver {solver!r}; choose one of {', '.join(SOLVERS)}")
-    if solver not in cp.installed_solvers():
-        raise SolverError(f"solver {solver} is not installed")
     if isinstance(backoff, bool) or not (
         isinstance(backoff, (int, float)) and math.isfinite(backoff) and backoff >= 0
     ):
         raise SynthesisError(f"backoff must be a finite number >= 0, got {backoff!r}")
-    options = dict(_DEFAULT_OPTIONS[solver])
-    options.update(solver_options or {})
-    P = control.ss(P)
-    Mfull = partition(P, nmeas, ncon)
-    for k, v in Mfull.items():
-        if not np.all(np.isfinite(v)):
-            raise SynthesisError(f"generalized plant matrix {k} contains NaN or inf")
+    P, Mfull, solver, options = _prepare(P, nmeas, ncon, solver, solver_options)
     D22 = Mfull["D22"]
     timings = {"build": 0.0, "solve": 0.0, "reconstruct": 0.0, "verify": 0.0}
     t_start = time.perf_counter()
@@ -555,6 +544,25 @@ def hinfsyn_lmi(
     )
 
 
+def _prepare(
+    P: control.StateSpace, nmeas: int, ncon: int, solver: str, solver_options: dict[str, Any] | None
+) -> tuple[control.StateSpace, dict[str, np.ndarray], str, dict[str, Any]]:
+    """Check the solver and the plant; partitioned matrices and the solver options."""
+    solver = str(solver).upper()
+    if solver not in SOLVERS:
+        raise SolverError(f"unknown solver {solver!r}; choose one of {', '.join(SOLVERS)}")
+    if solver not in cp.installed_solvers():
+        raise SolverError(f"solver {solver} is not installed")
+    options = dict(_DEFAULT_OPTIONS[solver])
+    options.update(solver_options or {})
+    P = control.ss(P)
+    Mfull = partition(P, nmeas, ncon)
+    for k, v in Mfull.items():
+        if not np.all(np.isfinite(v)):
+            raise SynthesisError(f"generalized plant matrix {k} contains NaN or inf")
+    return P, Mfull, solver, options
+
+
 def lmi_gamma(
     P: control.StateSpace,
     nmeas: int,
@@ -569,16 +577,7 @@ def lmi_gamma(
 
     Returns ``(gamma_opt, timings)``; raises like :func:`hinfsyn_lmi`.
     """
-    solver = str(solver).upper()
-    if solver not in SOLVERS:
-        raise SolverError(f"unknown solver {solver!r}; choose one of {', '.join(SOLVERS)}")
-    options = dict(_DEFAULT_OPTIONS[solver])
-    options.update(solver_options or {})
-    P = control.ss(P)
-    Mfull = partition(P, nmeas, ncon)
-    for k, v in Mfull.items():
-        if not np.all(np.isfinite(v)):
-            raise SynthesisError(f"generalized plant matrix {k} contains NaN or inf")
+    P, Mfull, solver, options = _prepare(P, nmeas, ncon, solver, solver_options)
     timings = {"build": 0.0, "solve": 0.0, "reconstruct": 0.0}
     M0 = {k: v for k, v in Mfull.items() if k != "D22"}
     Ms, sc = scale_plant(M0)

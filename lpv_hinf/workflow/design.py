@@ -235,39 +235,10 @@ def _weights(
     return zero_preserving_weights(G, specs, choices=zp, plant_zeros=plant_zeros)
 
 
-def _finish(
-    name: str,
-    W: WeightSet,
-    syn: SynthesisResult,
-    L_of: Any,
-    options: DesignOptions,
-    integrator: bool,
-    far_factor: float,
-) -> tuple[Simplification, control.TransferFunction, control.StateSpace, np.ndarray, float]:
-    K = syn.controller
-    wc = crossover_frequency(L_of(K))
-    nyq = math.pi / options.sample_time
-    simp = simplify_controller(
-        K,
-        crossover=wc,
-        far_factor=far_factor,
-        cancel_tol=options.cancel_tol,
-        integrator=integrator,
-        max_frequency=0.5 * nyq,
-    )
-    Kc = simp.controller
-    wc2 = crossover_frequency(L_of(Kc))
-    sos = discretize(Kc, options.sample_time, prewarp=min(wc2, 0.9 * nyq))
-    return simp, Kc, sos_ss(sos, options.sample_time), sos, wc2
-
-
-def design_velocity(
-    axis: AxisParameters, specs: TimeSpecs | None = None, *, options: DesignOptions = DesignOptions()
+def _synthesize_loop(
+    name: str, G: control.LTI, W: WeightSet, options: DesignOptions, *, integrator: bool, far_factor: float
 ) -> LoopDesign:
-    """Velocity loop (current command from motor-velocity error)."""
-    specs = specs or specs_from_axis(axis)
-    G = control.tf(axis_ss(axis)[0, 0])
-    W = _weights(options.weights, G, specs, options.zero_preserving, options.standard)
+    """Synthesis -> simplification -> Tustin prewarped at crossover -> sections, for one loop."""
     syn = synthesize(
         W.generalized_plant(G),
         solver=options.solver,
@@ -279,8 +250,31 @@ def design_velocity(
     def L_of(K: control.LTI) -> control.LTI:
         return control.series(control.ss(K), control.ss(G))
 
-    simp, Kc, Kd, sos, wc = _finish("velocity", W, syn, L_of, options, True, options.far_factor)
-    d = LoopDesign("velocity", W, syn, simp, Kc, Kd, sos, wc)
+    K = syn.controller
+    nyq = math.pi / options.sample_time
+    simp = simplify_controller(
+        K,
+        crossover=crossover_frequency(L_of(K)),
+        far_factor=far_factor,
+        cancel_tol=options.cancel_tol,
+        integrator=integrator,
+        max_frequency=0.5 * nyq,
+    )
+    Kc = simp.controller
+    wc = crossover_frequency(L_of(Kc))
+    sos = discretize(Kc, options.sample_time, prewarp=min(wc, 0.9 * nyq))
+    return LoopDesign(name, W, syn, simp, Kc, sos_ss(sos, options.sample_time), sos, wc)
+
+
+def design_velocity(
+    axis: AxisParameters, specs: TimeSpecs | None = None, *, options: DesignOptions = DesignOptions()
+) -> LoopDesign:
+    """Velocity loop (current command from motor-velocity error)."""
+    specs = specs or specs_from_axis(axis)
+    G = control.tf(axis_ss(axis)[0, 0])
+    W = _weights(options.weights, G, specs, options.zero_preserving, options.standard)
+    d = _synthesize_loop("velocity", G, W, options, integrator=True, far_factor=options.far_factor)
+    Kc, Kd, syn = d.continuous, d.discrete, d.synthesis
     d.metrics["continuous"] = velocity_metrics(axis, Kc)
     d.metrics["discrete"] = velocity_metrics(axis, Kd, Ts=options.sample_time)
     if options.evaluate_robustness:
@@ -324,19 +318,8 @@ def design_position(
     Gp = position_plant_tf(axis, velocity.continuous, integrator_shift=shift)
     zeros = np.concatenate([zpk(velocity.continuous)[0], control.ss(axis_ss(axis)[0, 0]).zeros()])
     W = _weights(options.weights, Gp, specs, options.position_zero_preserving, options.standard, zeros)
-    syn = synthesize(
-        W.generalized_plant(Gp),
-        solver=options.solver,
-        backoff=options.backoff,
-        controller=options.controller,
-        cross_check=options.cross_check,
-    )
-
-    def L_of(K: control.LTI) -> control.LTI:
-        return control.series(control.ss(K), control.ss(Gp))
-
-    simp, Kc, Kd, sos, wc = _finish("position", W, syn, L_of, options, False, options.position_far_factor)
-    d = LoopDesign("position", W, syn, simp, Kc, Kd, sos, wc)
+    d = _synthesize_loop("position", Gp, W, options, integrator=False, far_factor=options.position_far_factor)
+    Kc, Kd, syn = d.continuous, d.discrete, d.synthesis
     Ts = options.sample_time
     d.metrics["continuous"] = position_metrics(axis, velocity.continuous, Kc)
     if options.evaluate_robustness:
