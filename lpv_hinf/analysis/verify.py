@@ -1788,7 +1788,7 @@ def run_verify(
     print(summary_text(result))
     if rdir is not None:
         paths = write_report(result, rdir)
-        if cache is not None:
+        if cache:
             (rdir / "baseline_cache.json").write_text(json.dumps(cache, indent=1))
         print(f"report: {paths['html']} (JSON {paths['json']}, {len(paths['figures'])} figures)")
     return 0 if result.passed else 1
