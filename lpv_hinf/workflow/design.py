@@ -53,7 +53,7 @@ __all__ = [
 
 WEIGHT_FAMILIES = ("zero-preserving", "standard")
 ROBUSTNESS_INERTIA_FACTOR = 1.3  # the paper's +30 % link inertia test
-POSITION_SPEC_FACTOR = 3.0  # position loop: 3x slower than the velocity specs (docs/specs.md)
+POSITION_SPEC_FACTOR = 1.5  # position loop: specs 1.5x slower than the velocity loop (docs/specs.md)
 INTEGRATOR_SHIFT_RATIO = 1e-2  # synthesis model of the position loop: 1/s -> 1/(s + 1e-2/rise_time)
 
 
@@ -74,6 +74,7 @@ class DesignOptions:
     far_factor: float = 20.0
     position_far_factor: float = 20.0
     cancel_tol: float = 0.02
+    position_model_order: int = 6
     evaluate_robustness: bool = True
     baseline: bool = True
     cross_check: bool = True
@@ -306,6 +307,24 @@ def position_plant_tf(
     return control.tf(num, np.polymul(den, [1.0, float(integrator_shift)]))
 
 
+def reduced_velocity_loop(axis: AxisParameters, Cv: control.LTI, *, order: int = 6) -> control.StateSpace:
+    """The closed velocity loop ``omega_m / omega_ref`` reduced by balanced truncation.
+
+    The position loop is designed on this model: the closed velocity loop has slow,
+    nearly cancelling pole-zero pairs (its controller's zeros and the closed-loop
+    poles next to them) that a position controller designed on the full model
+    would cancel exactly at each grid point and miss in between.  Truncation
+    removes them (their Hankel singular values are tiny) and keeps the dominant
+    dynamics and the anti-resonance zeros; on the paper axis order 6 leaves a
+    relative error of about 1.5 %.  The true full loop is used for every metric.
+    """
+    Tv = control.ss(position_plant_tf(axis, Cv) * control.tf([1.0, 0.0], [1.0]))
+    Tv = control.ss(control.minreal(Tv, tol=1e-9, verbose=False))
+    if Tv.nstates <= order:
+        return Tv
+    return control.ss(control.balred(Tv, order, method="truncate"))
+
+
 def design_position(
     axis: AxisParameters,
     velocity: LoopDesign,
@@ -315,8 +334,9 @@ def design_position(
 ) -> LoopDesign:
     """Position loop around the closed (continuous, simplified) velocity loop (paper eq. 23)."""
     shift = INTEGRATOR_SHIFT_RATIO / specs.rise_time
-    Gp = position_plant_tf(axis, velocity.continuous, integrator_shift=shift)
-    zeros = np.concatenate([zpk(velocity.continuous)[0], control.ss(axis_ss(axis)[0, 0]).zeros()])
+    Tr = reduced_velocity_loop(axis, velocity.continuous, order=options.position_model_order)
+    Gp = control.series(Tr, control.ss(control.tf([1.0], [1.0, shift])))
+    zeros = Tr.zeros()
     W = _weights(options.weights, Gp, specs, options.position_zero_preserving, options.standard, zeros)
     d = _synthesize_loop("position", Gp, W, options, integrator=False, far_factor=options.position_far_factor)
     Kc, Kd, syn = d.continuous, d.discrete, d.synthesis
