@@ -25,6 +25,7 @@ import numpy as np
 import scipy.signal as sig
 
 from ..errors import LpvHinfError
+from ..roots import assign_zeros, discrete_modulus, sections
 
 __all__ = [
     "DEFAULT_SAMPLE_TIME",
@@ -96,10 +97,12 @@ def zpk_to_sos(
 ) -> np.ndarray:
     """Second-order sections of a discrete zero-pole-gain model.
 
-    Poles are paired with the nearest zeros (scipy's ``pairing="nearest"``),
-    sections are ordered by the equivalent continuous natural frequency of
-    their poles (slowest first), the gain is folded into the first section's
-    numerator, and identity sections pad the result to ``n_sections``.
+    One rule for every point of a schedule (:mod:`lpv_hinf.roots`): conjugate pole
+    pairs form a section, real poles are paired with their neighbour in
+    equivalent continuous frequency ``|ln z| / Ts``, zero groups go to the pole
+    section nearest in that frequency, sections are ordered slowest first, each
+    numerator is monic in its leading root factor, the gain is folded into the
+    first section, and identity sections pad the result to ``n_sections``.
 
     Returns
     -------
@@ -108,22 +111,28 @@ def zpk_to_sos(
     """
     z = np.asarray(z, dtype=complex)
     p = np.asarray(p, dtype=complex)
-    if p.size == 0 and z.size == 0:
+    if z.size > p.size:
+        raise LpvHinfError("controller is improper; cannot form second-order sections")
+    if p.size == 0:
         out = IDENTITY_SECTION[None, :].copy()
         out[0, 0] = k
     else:
-        sos = sig.zpk2sos(z, p, k, pairing="nearest")
-        gain = 1.0
+        key = discrete_modulus(Ts)
+        psec = sections(p, key=key)
+        try:
+            zsec = assign_zeros(sections(z, key=key), psec, key=key)
+        except ValueError:
+            raise LpvHinfError("cannot pair the controller's zeros with its poles") from None
         rows = []
-        for r in sos:
-            nz = np.nonzero(np.abs(r[:3]) > 0)[0]
-            g = r[nz[0]] if nz.size else 1.0
-            gain *= g
-            rows.append(np.concatenate([r[:3] / g, r[3:]]))
-        keys = [_section_key(np.roots(r[3:]) if np.any(r[4:] != 0) else np.zeros(0), Ts) for r in rows]
-        order = np.argsort(keys, kind="stable")
-        out = np.array([rows[i] for i in order])
-        out[0, :3] *= gain
+        for pg, zg in zip(psec, zsec):
+            # prod(z - zeros) / prod(z - poles) in powers of z^-1: the numerator is shifted
+            # right by the excess of poles over zeros; both padded to three coefficients
+            a = np.real(np.poly(pg))
+            b = np.real(np.poly(zg)) if zg.size else np.array([1.0])
+            b = np.concatenate([np.zeros(pg.size - zg.size), b])
+            rows.append(np.concatenate([b, np.zeros(3 - b.size), a, np.zeros(3 - a.size)]))
+        out = np.array(rows)
+        out[0, :3] *= k
     if n_sections is not None:
         if out.shape[0] > n_sections:
             raise LpvHinfError(f"controller needs {out.shape[0]} sections, only {n_sections} allowed")

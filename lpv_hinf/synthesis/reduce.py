@@ -24,6 +24,7 @@ import control
 import numpy as np
 
 from ..errors import SynthesisError
+from ..roots import conjugate_groups
 
 __all__ = ["Simplification", "simplify_controller", "zpk", "from_zpk", "crossover_frequency"]
 
@@ -89,23 +90,6 @@ def crossover_frequency(L: control.LTI) -> float:
     return float(math.exp(math.log(w[i]) + f * (math.log(w[i + 1]) - math.log(w[i]))))
 
 
-def _pairs(roots: np.ndarray) -> list[np.ndarray]:
-    """Group roots into real singletons and conjugate pairs."""
-    out: list[np.ndarray] = []
-    used = np.zeros(len(roots), bool)
-    for i, r in enumerate(roots):
-        if used[i]:
-            continue
-        used[i] = True
-        if abs(r.imag) > 1e-9 * max(1.0, abs(r)):
-            j = np.argmin(np.where(used, np.inf, np.abs(roots - np.conj(r))))
-            used[j] = True
-            out.append(np.array([r, roots[j]]))
-        else:
-            out.append(np.array([complex(r.real, 0.0)]))
-    return out
-
-
 def simplify_controller(
     K: control.LTI,
     *,
@@ -155,8 +139,8 @@ def simplify_controller(
                 kept.append(g)
         return kept, gain
 
-    zg, k = drop(_pairs(z), "zero", k)
-    pg, k = drop(_pairs(p), "pole", k)
+    zg, k = drop(conjugate_groups(z), "zero", k)
+    pg, k = drop(conjugate_groups(p), "pole", k)
 
     # cancel near-coincident pole and zero groups of the same kind (real/real,
     # pair/pair), nearest first, so that conjugate symmetry is kept
@@ -192,7 +176,7 @@ def simplify_controller(
             rep.snapped_to_integrator.append(r)
     # properness: drop the fastest zeros if needed
     while len(zl) > len(pl):
-        groups = _pairs(np.array(zl, dtype=complex))
+        groups = conjugate_groups(np.array(zl, dtype=complex))
         g = max(groups, key=lambda gg: float(np.min(np.abs(gg))))
         for r in g:
             zl.remove(min(zl, key=lambda x: abs(x - r)))

@@ -33,6 +33,7 @@ import numpy as np
 
 from ..analysis.norms import hinf_norm
 from ..errors import WeightError
+from ..roots import assign_zeros, sections
 from .genplant import GeneralizedPlant, mixed_sensitivity_plant
 from .specs import TimeSpecs, second_order_step_times, second_order_target
 
@@ -328,37 +329,6 @@ def _anti_resonance_of(numerator: np.ndarray) -> float:
     return float(np.min(np.abs(z))) if z.size else 1.0
 
 
-def _groups(roots: np.ndarray) -> list[np.ndarray]:
-    """Real singletons and conjugate pairs of a root list, sorted by modulus."""
-    r = np.asarray(roots, dtype=complex)
-    out: list[np.ndarray] = []
-    used = np.zeros(r.size, bool)
-    for i in np.argsort(np.abs(r), kind="stable"):
-        if used[i]:
-            continue
-        used[i] = True
-        if abs(r[i].imag) > 1e-9 * max(1.0, abs(r[i])):
-            cand = np.where(used, np.inf, np.abs(r - np.conj(r[i])))
-            j = int(np.argmin(cand))
-            used[j] = True
-            out.append(np.array([r[i], np.conj(r[i])]))
-        else:
-            out.append(np.array([complex(r[i].real, 0.0)]))
-    return out
-
-
-def _sections(roots: np.ndarray) -> list[np.ndarray]:
-    """Roots grouped into sections of at most two: conjugate pairs, then real roots paired by modulus."""
-    groups = _groups(roots)
-    out = [g for g in groups if g.size == 2]
-    reals = sorted((g[0] for g in groups if g.size == 1), key=abs)
-    for i in range(0, len(reals) - 1, 2):
-        out.append(np.array([reals[i], reals[i + 1]]))
-    if len(reals) % 2:
-        out.append(np.array([reals[-1]]))
-    return sorted(out, key=lambda g: float(np.min(np.abs(g))))
-
-
 def zpk_ss(zeros: np.ndarray, poles: np.ndarray, gain: float) -> control.StateSpace:
     """State-space realization of ``gain prod(s - z) / prod(s - p)`` as a cascade of sections.
 
@@ -368,25 +338,15 @@ def zpk_ss(zeros: np.ndarray, poles: np.ndarray, gain: float) -> control.StateSp
     lightly damped (a polynomial of degree ~10 would move them by more than
     their damping).
     """
-    zs, ps = _sections(zeros), _sections(poles)
-    if sum(g.size for g in zs) > sum(g.size for g in ps):
+    ps = sections(poles)
+    if len(np.atleast_1d(zeros)) > len(np.atleast_1d(poles)):
         raise WeightError("zpk_ss: more zeros than poles (improper)")
-    assigned: list[list[np.ndarray]] = [[] for _ in ps]
-    for zg in sorted(zs, key=lambda g: -g.size):
-        lz = math.log(max(float(np.min(np.abs(zg))), 1e-300))
-        best = None
-        for k, pg in enumerate(ps):
-            used = sum(x.size for x in assigned[k])
-            if used + zg.size <= pg.size:
-                d = abs(lz - math.log(max(float(np.min(np.abs(pg))), 1e-300)))
-                if best is None or d < best[0]:
-                    best = (d, k)
-        if best is None:
-            raise WeightError("zpk_ss: could not pair zeros with poles")
-        assigned[best[1]].append(zg)
+    try:
+        assigned = assign_zeros(sections(zeros), ps)
+    except ValueError:
+        raise WeightError("zpk_ss: could not pair zeros with poles") from None
     sys = None
-    for pg, zgs in zip(ps, assigned):
-        zr = np.concatenate(zgs) if zgs else np.zeros(0)
+    for pg, zr in zip(ps, assigned):
         num = np.real(np.poly(zr)) if zr.size else np.array([1.0])
         sec = control.ss(control.tf(num, np.real(np.poly(pg))))
         sys = sec if sys is None else control.series(sys, sec)

@@ -342,14 +342,44 @@ def _normalize_sections(sos: np.ndarray) -> tuple[np.ndarray, float]:
 _IDENT = np.array([1.0, 0.0, 0.0, 1.0, 0.0, 0.0])
 
 
-def align_sections(sos_by_index: dict[tuple[int, ...], np.ndarray], shape: tuple[int, ...]) -> np.ndarray:
+def _section_features(sos: np.ndarray, Ts: float) -> np.ndarray:
+    """Per section: log moduli and damping of its two poles (continuous equivalents), slowest first.
+
+    Two sections can have close denominator coefficients and very different poles
+    (a real pair at 0.2 and 150 rad/s against a complex pair at 64 rad/s); matching
+    sections by their poles rather than by raw coefficients avoids pairing them.
+    An absent pole (first-order or identity section) counts as one at ten times
+    the Nyquist frequency.
+    """
+    far = math.log(10 * math.pi / Ts)
+    out = []
+    for r in np.asarray(sos, float):
+        a = r[3:]
+        roots = np.roots(a[: 1 + int(np.max(np.nonzero(a)[0]))]) if np.any(a[1:]) else np.zeros(0)
+        f = []
+        for z in sorted(roots, key=lambda x: abs(x)):
+            s = np.log(complex(z)) / Ts if abs(z) > 0 else complex(-np.inf)
+            w = abs(s)
+            f += [math.log(w) if 0 < w < np.inf else (far if w == np.inf else -10.0),
+                  (-s.real / w) if 0 < w < np.inf else 1.0]
+        while len(f) < 4:
+            f += [far, 1.0]
+        out.append(f[:4])
+    return np.array(out)
+
+
+def align_sections(
+    sos_by_index: dict[tuple[int, ...], np.ndarray], shape: tuple[int, ...], Ts: float | None = None
+) -> np.ndarray:
     """Same number and order of sections at every point; NaN where a point failed.
 
-    Each point's sections are normalized (unit numerators, gain apart), padded
-    with identity sections to the largest count, and ordered to match an
-    already-ordered neighbour by a minimum-cost assignment of coefficient
-    vectors (breadth-first from the point nearest the grid centre); the
-    overall gain is then folded into the first section.
+    Each point's sections are normalized (unit gain at a fixed frequency, the
+    gain apart) and padded with identity sections to the largest count, then
+    ordered to match an already-ordered neighbour by a minimum-cost assignment
+    (breadth-first from the point nearest the grid centre).  The cost compares
+    the sections' poles (continuous-equivalent log frequency and damping) when
+    the sample time is given, their coefficients otherwise.  The overall gain is
+    then folded into the first section.
     """
     from scipy.optimize import linear_sum_assignment
 
@@ -357,13 +387,22 @@ def align_sections(sos_by_index: dict[tuple[int, ...], np.ndarray], shape: tuple
         raise LpvHinfError("no grid point produced a controller")
     n = max(np.asarray(s).shape[0] for s in sos_by_index.values())
     norm: dict[tuple[int, ...], tuple[np.ndarray, float]] = {}
+    feats: dict[tuple[int, ...], np.ndarray] = {}
     for idx, s in sos_by_index.items():
         s2, g = _normalize_sections(np.asarray(s, float))
         pad = np.repeat(_IDENT[None, :], n - s2.shape[0], axis=0)
-        norm[idx] = (np.vstack([s2, pad]), g)
+        full = np.vstack([s2, pad])
+        norm[idx] = (full, g)
+        feats[idx] = _section_features(full, Ts) if Ts else full
+
+    def order(ref: tuple[int, ...], idx: tuple[int, ...]) -> np.ndarray:
+        cost = np.linalg.norm(feats[ref][:, None, :] - feats[idx][None, :, :], axis=2)
+        _, col = linear_sum_assignment(cost)
+        return col
+
     centre = tuple((k - 1) / 2 for k in shape)
     start = min(norm, key=lambda i: (sum((a - b) ** 2 for a, b in zip(i, centre)), i))
-    ordered: dict[tuple[int, ...], np.ndarray] = {start: norm[start][0]}
+    perm: dict[tuple[int, ...], np.ndarray] = {start: np.arange(n)}
     queue = deque([start])
     while queue:
         cur = queue.popleft()
@@ -372,23 +411,23 @@ def align_sections(sos_by_index: dict[tuple[int, ...], np.ndarray], shape: tuple
                 nb = list(cur)
                 nb[d] += step
                 nb = tuple(nb)
-                if nb in norm and nb not in ordered:
-                    ref = ordered[cur]
-                    s = norm[nb][0]
-                    cost = np.linalg.norm(ref[:, None, :] - s[None, :, :], axis=2)
-                    _, col = linear_sum_assignment(cost)
-                    ordered[nb] = s[col]
+                if nb in norm and nb not in perm:
+                    col = order(cur, nb)
+                    perm[nb] = col
+                    feats[nb] = feats[nb][col]
+                    norm[nb] = (norm[nb][0][col], norm[nb][1])
+                    perm[nb] = np.arange(n)
                     queue.append(nb)
     # points not connected to the start through ok neighbours: align to the start directly
     for idx in norm:
-        if idx not in ordered:
-            cost = np.linalg.norm(ordered[start][:, None, :] - norm[idx][0][None, :, :], axis=2)
-            _, col = linear_sum_assignment(cost)
-            ordered[idx] = norm[idx][0][col]
+        if idx not in perm:
+            col = order(start, idx)
+            norm[idx] = (norm[idx][0][col], norm[idx][1])
+            perm[idx] = np.arange(n)
     out = np.full(tuple(shape) + (n, 6), np.nan)
-    for idx, s in ordered.items():
+    for idx, (s, g) in norm.items():
         s = s.copy()
-        s[0, :3] *= norm[idx][1]
+        s[0, :3] *= g
         out[idx] = s
     return out
 
@@ -452,8 +491,9 @@ def build_table(grid: GridFile, results: dict[tuple[int, ...], PointResult], *, 
             ok[idx] = True
         else:
             reason[idx] = r.reason or "failed"
-    vel = align_sections({i: np.asarray(r.velocity_sos) for i, r in results.items() if r.ok}, shape)
-    pos = align_sections({i: np.asarray(r.position_sos) for i, r in results.items() if r.ok}, shape)
+    Ts = grid.sample_time
+    vel = align_sections({i: np.asarray(r.velocity_sos) for i, r in results.items() if r.ok}, shape, Ts)
+    pos = align_sections({i: np.asarray(r.position_sos) for i, r in results.items() if r.ok}, shape, Ts)
     keys = sorted({k for r in results.values() if r.ok for k in r.scalars})
     point_data: dict[str, np.ndarray] = {}
     verification: dict[str, np.ndarray] = {}
