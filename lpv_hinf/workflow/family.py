@@ -315,95 +315,148 @@ def run_family(
 # ---------------------------------------------------------------------------
 
 
-_REF_ANGLE = 0.1 * math.pi  # normalization frequency of every section (a tenth of Nyquist)
-
-
-def _normalize_sections(sos: np.ndarray) -> tuple[np.ndarray, float]:
-    """Sections scaled to unit gain at a fixed frequency (``0.1 pi`` rad/sample) and the total gain.
-
-    A fixed reference frequency keeps the normalization continuous in the
-    coefficients (unlike the DC gain, which an integrator section does not
-    have), and an identity padding section has unit gain there as well.
-    """
-    out = np.array(sos, float, copy=True)
-    z = np.exp(-1j * _REF_ANGLE * np.arange(3))
-    gain = 1.0
-    for r in out:
-        num = complex(np.dot(r[:3], z))
-        den = complex(np.dot(r[3:], z))
-        g = abs(num / den) if den != 0 and num != 0 else 1.0
-        lead = r[:3][np.nonzero(r[:3])[0][0]] if np.any(r[:3]) else 1.0
-        g = math.copysign(g, lead)
-        r[:3] /= g
-        gain *= g
-    return out, gain
-
-
+_REF_ANGLE = 0.1 * math.pi  # numerator normalization frequency (a tenth of Nyquist)
 _IDENT = np.array([1.0, 0.0, 0.0, 1.0, 0.0, 0.0])
 
 
-def _section_features(sos: np.ndarray, Ts: float) -> np.ndarray:
-    """Per section: log moduli and damping of its two poles (continuous equivalents), slowest first.
+_INF = "inf"  # a root "at infinity": a leading zero coefficient of a z^-1 row (one sample of delay)
 
-    Two sections can have close denominator coefficients and very different poles
-    (a real pair at 0.2 and 150 rad/s against a complex pair at 64 rad/s); matching
-    sections by their poles rather than by raw coefficients avoids pairing them.
-    An absent pole (first-order or identity section) counts as one at ten times
-    the Nyquist frequency.
+
+def _row_roots(c: np.ndarray) -> list:
+    """The two roots (in z) of a ``z^-1`` row ``c0 + c1 z^-1 + c2 z^-2``.
+
+    ``None`` stands for a root at ``z = 0`` (a trailing zero coefficient) and
+    :data:`_INF` for a root at infinity (a leading zero coefficient).
     """
-    far = math.log(10 * math.pi / Ts)
-    out = []
-    for r in np.asarray(sos, float):
-        a = r[3:]
-        roots = np.roots(a[: 1 + int(np.max(np.nonzero(a)[0]))]) if np.any(a[1:]) else np.zeros(0)
-        f = []
-        for z in sorted(roots, key=lambda x: abs(x)):
-            s = np.log(complex(z)) / Ts if abs(z) > 0 else complex(-np.inf)
-            w = abs(s)
-            f += [math.log(w) if 0 < w < np.inf else (far if w == np.inf else -10.0),
-                  (-s.real / w) if 0 < w < np.inf else 1.0]
-        while len(f) < 4:
-            f += [far, 1.0]
-        out.append(f[:4])
-    return np.array(out)
+    c = np.asarray(c, float)
+    nz = np.nonzero(c)[0]
+    if nz.size == 0:
+        return [_INF, _INF]
+    out: list = [_INF] * int(nz[0])
+    out += [complex(r) for r in np.roots(c[nz[0] : nz[-1] + 1])] if nz[-1] > nz[0] else []
+    return out + [None] * (2 - len(out))
+
+
+def _feature(r, Ts: float) -> np.ndarray:
+    if r is _INF:
+        return np.array([math.log(1000 * math.pi / Ts), 0.0, 2.0])
+    if r is None:
+        return np.array([math.log(100 * math.pi / Ts), 0.0, 1.0])
+    sr = np.log(r) / Ts
+    w = max(abs(sr), 1e-9)
+    return np.array([math.log(w), math.atan2(sr.imag, -sr.real) if w > 1e-9 else 0.0, 0.0])
+
+
+def _rebuild(groups: list[list]) -> np.ndarray | None:
+    """Real ``z^-1`` rows from two roots each (see :func:`_row_roots`); None if a row is not real."""
+    rows = []
+    for g in groups:
+        n_inf = sum(1 for r in g if r is _INF)
+        roots = [r for r in g if r is not None and r is not _INF]
+        cplx = [r for r in roots if abs(r.imag) > 1e-7 * max(1.0, abs(r))]
+        if len(cplx) == 1 or (
+            len(cplx) == 2 and abs(cplx[0] - np.conj(cplx[1])) > 1e-6 * max(1.0, abs(cplx[0]))
+        ):
+            return None
+        poly = np.real(np.poly(roots)) if roots else np.array([1.0])
+        rows.append(np.concatenate([np.zeros(n_inf), poly, np.zeros(3 - n_inf - poly.size)]))
+    return np.array(rows)
 
 
 def align_sections(
-    sos_by_index: dict[tuple[int, ...], np.ndarray], shape: tuple[int, ...], Ts: float | None = None
+    sos_by_index: dict[tuple[int, ...], np.ndarray],
+    shape: tuple[int, ...],
+    Ts: float,
+    *,
+    ref_frequency: float | None = None,
 ) -> np.ndarray:
-    """Same number and order of sections at every point; NaN where a point failed.
+    """Same number and order of sections at every point, roots kept in matching rows; NaN where failed.
 
-    Each point's sections are normalized (unit gain at a fixed frequency, the
-    gain apart) and padded with identity sections to the largest count, then
-    ordered to match an already-ordered neighbour by a minimum-cost assignment
-    (breadth-first from the point nearest the grid centre).  The cost compares
-    the sections' poles (continuous-equivalent log frequency and damping) when
-    the sample time is given, their coefficients otherwise.  The overall gain is
-    then folded into the first section.
+    Interpolating coefficients between neighbours only means something if each
+    row holds "the same" roots at both points.  Every point's poles and zeros are
+    matched root by root (continuous-equivalent log frequency and angle, a delay
+    or missing root as its own class) to the rows of an already-aligned
+    neighbour, breadth-first from the point nearest the grid centre, and the rows
+    are rebuilt from the matched roots.  A complex pair that becomes two real
+    roots at the neighbour therefore stays in one row, where its coefficients
+    move continuously through the transition.  In the ``z^-1`` layout every row
+    is causal whatever its numerator, so numerators and denominators are matched
+    independently.  Every row is then scaled to unit gain at ``ref_frequency``
+    [rad/s] (the loops' typical crossover; default a tenth of Nyquist), so that
+    the rows' gains, and hence the interpolated controller's gain near
+    crossover, vary smoothly; the overall gain goes into the first row.
+    Identity rows pad every point to the largest count.
     """
     from scipy.optimize import linear_sum_assignment
 
     if not sos_by_index:
         raise LpvHinfError("no grid point produced a controller")
     n = max(np.asarray(s).shape[0] for s in sos_by_index.values())
-    norm: dict[tuple[int, ...], tuple[np.ndarray, float]] = {}
-    feats: dict[tuple[int, ...], np.ndarray] = {}
-    for idx, s in sos_by_index.items():
-        s2, g = _normalize_sections(np.asarray(s, float))
-        pad = np.repeat(_IDENT[None, :], n - s2.shape[0], axis=0)
-        full = np.vstack([s2, pad])
-        norm[idx] = (full, g)
-        feats[idx] = _section_features(full, Ts) if Ts else full
+    theta = _REF_ANGLE if ref_frequency is None else min(float(ref_frequency) * Ts, 0.9 * math.pi)
+    zref = complex(np.exp(1j * theta))
 
-    def order(ref: tuple[int, ...], idx: tuple[int, ...]) -> np.ndarray:
-        cost = np.linalg.norm(feats[ref][:, None, :] - feats[idx][None, :, :], axis=2)
-        _, col = linear_sum_assignment(cost)
-        return col
+    def value(sos: np.ndarray) -> complex:
+        zi = np.array([1.0, 1.0 / zref, 1.0 / zref**2])
+        return complex(np.prod(sos[:, :3] @ zi) / np.prod(sos[:, 3:] @ zi))
+
+    roots: dict[tuple[int, ...], tuple[list, list]] = {}
+    target: dict[tuple[int, ...], complex] = {}
+    for idx, sos in sos_by_index.items():
+        pad = np.repeat(_IDENT[None, :], n - np.asarray(sos).shape[0], axis=0)
+        sos = np.vstack([np.asarray(sos, float), pad])
+        target[idx] = value(sos)
+        roots[idx] = ([_row_roots(r[:3]) for r in sos], [_row_roots(r[3:]) for r in sos])
+
+    def is_complex(r) -> bool:
+        return isinstance(r, complex) and abs(r.imag) > 1e-7 * max(1.0, abs(r))
+
+    def match(ref: list[list], cur: list[list]) -> list[list] | None:
+        """Assign the roots of ``cur`` to the rows of ``ref``: conjugate pairs as one unit
+        to a whole row, then the single (real, zero or infinite) roots to the free slots."""
+        items = [r for g in cur for r in g]
+        pairs, singles, used = [], [], set()
+        for i, r in enumerate(items):
+            if i in used:
+                continue
+            if is_complex(r):
+                j = min(
+                    (k for k in range(len(items)) if k not in used and k != i and is_complex(items[k])),
+                    key=lambda k: abs(items[k] - np.conj(r)),
+                )
+                used |= {i, j}
+                pairs.append((r, items[j]))
+            else:
+                used.add(i)
+                singles.append(r)
+        rowf = [np.array(sorted((_feature(x, Ts) for x in g), key=lambda f: tuple(f))) for g in ref]
+        groups: list[list] = [[] for _ in ref]
+        if pairs:
+            pf = [np.array(sorted((_feature(x, Ts) for x in pr), key=lambda f: tuple(f))) for pr in pairs]
+            cost = np.array([[np.linalg.norm(a - b) for b in rowf] for a in pf])
+            ri, ci = linear_sum_assignment(cost)
+            for i, k in zip(ri, ci):
+                groups[k] = list(pairs[i])
+        slots = [(k, j) for k, g in enumerate(ref) for j in range(2) if not groups[k]]
+        if len(slots) != len(singles):
+            return None
+        if singles:
+            F1 = np.array([_feature(ref[k][j], Ts) for k, j in slots])
+            F2 = np.array([_feature(r, Ts) for r in singles])
+            _, col = linear_sum_assignment(np.linalg.norm(F1[:, None, :] - F2[None, :, :], axis=2))
+            for (k, _j), c in zip(slots, col):
+                groups[k].append(singles[c])
+        return groups if _rebuild(groups) is not None else None
 
     centre = tuple((k - 1) / 2 for k in shape)
-    start = min(norm, key=lambda i: (sum((a - b) ** 2 for a, b in zip(i, centre)), i))
-    perm: dict[tuple[int, ...], np.ndarray] = {start: np.arange(n)}
+    start = min(roots, key=lambda i: (sum((a - b) ** 2 for a, b in zip(i, centre)), i))
+    done = {start}
     queue = deque([start])
+
+    def align(ref: tuple[int, ...], idx: tuple[int, ...]) -> None:
+        zn = match(roots[ref][0], roots[idx][0])
+        pn = match(roots[ref][1], roots[idx][1])
+        roots[idx] = (zn or roots[idx][0], pn or roots[idx][1])
+
     while queue:
         cur = queue.popleft()
         for d in range(len(shape)):
@@ -411,23 +464,23 @@ def align_sections(
                 nb = list(cur)
                 nb[d] += step
                 nb = tuple(nb)
-                if nb in norm and nb not in perm:
-                    col = order(cur, nb)
-                    perm[nb] = col
-                    feats[nb] = feats[nb][col]
-                    norm[nb] = (norm[nb][0][col], norm[nb][1])
-                    perm[nb] = np.arange(n)
+                if nb in roots and nb not in done:
+                    align(cur, nb)
+                    done.add(nb)
                     queue.append(nb)
-    # points not connected to the start through ok neighbours: align to the start directly
-    for idx in norm:
-        if idx not in perm:
-            col = order(start, idx)
-            norm[idx] = (norm[idx][0][col], norm[idx][1])
-            perm[idx] = np.arange(n)
+    for idx in roots:  # points not connected to the start through ok neighbours
+        if idx not in done:
+            align(start, idx)
     out = np.full(tuple(shape) + (n, 6), np.nan)
-    for idx, (s, g) in norm.items():
-        s = s.copy()
-        s[0, :3] *= g
+    for idx, (zg, pg) in roots.items():
+        s = np.hstack([_rebuild(zg), _rebuild(pg)])
+        # rows of unit gain at the reference frequency, the overall gain in row 0
+        zi = np.array([1.0, 1.0 / zref, 1.0 / zref**2])
+        for r in s:
+            m = abs(complex(np.dot(r[:3], zi)) / complex(np.dot(r[3:], zi)))
+            if m > 0:
+                r[:3] /= m
+        s[0, :3] *= float(np.real(target[idx] / value(s)))
         out[idx] = s
     return out
 
@@ -492,8 +545,25 @@ def build_table(grid: GridFile, results: dict[tuple[int, ...], PointResult], *, 
         else:
             reason[idx] = r.reason or "failed"
     Ts = grid.sample_time
-    vel = align_sections({i: np.asarray(r.velocity_sos) for i, r in results.items() if r.ok}, shape, Ts)
-    pos = align_sections({i: np.asarray(r.position_sos) for i, r in results.items() if r.ok}, shape, Ts)
+    okr = [r for r in results.values() if r.ok]
+
+    def crossover(loop: str) -> float | None:
+        w = [r.scalars.get(f"{loop}/crossover", math.nan) for r in okr]
+        w = [x for x in w if math.isfinite(x)]
+        return float(np.median(w)) if w else None
+
+    vel = align_sections(
+        {i: np.asarray(r.velocity_sos) for i, r in results.items() if r.ok},
+        shape,
+        Ts,
+        ref_frequency=crossover("velocity"),
+    )
+    pos = align_sections(
+        {i: np.asarray(r.position_sos) for i, r in results.items() if r.ok},
+        shape,
+        Ts,
+        ref_frequency=crossover("position"),
+    )
     keys = sorted({k for r in results.values() if r.ok for k in r.scalars})
     point_data: dict[str, np.ndarray] = {}
     verification: dict[str, np.ndarray] = {}
