@@ -88,8 +88,27 @@ def test_a_failed_point_is_recorded_with_its_reason(grid, full_run):
 
 
 def test_align_sections_reorders_to_match_neighbours():
+    Ts = 1e-3
     a = np.array([[1, -0.5, 0, 1, -0.9, 0], [1, 0.2, 0.1, 1, -1.5, 0.6]], float)
     b = a[::-1].copy()
-    out = align_sections({(0,): a, (1,): b}, (2,))
-    np.testing.assert_allclose(out[0, 1:, 3:], out[1, 1:, 3:])
+    out = align_sections({(0,): a, (1,): b}, (2,), Ts)
     np.testing.assert_allclose(out[0, :, 3:], out[1, :, 3:])
+    # every point keeps its own transfer function
+    from lpv_hinf.implement.discrete import sos_response
+
+    w = np.logspace(0, 3, 20)
+    for k, s in ((0, a), (1, b)):
+        np.testing.assert_allclose(sos_response(out[k], Ts, w), sos_response(s, Ts, w), rtol=1e-9)
+
+
+def test_align_sections_keeps_a_splitting_pair_in_one_row():
+    # a complex pole pair at one point becomes two real poles at the neighbour: same row
+    Ts = 1e-3
+    pair = np.poly([0.95 + 0.02j, 0.95 - 0.02j]).real
+    reals = np.poly([0.96, 0.94])
+    other = np.poly([0.5, 0.2])
+    a = np.array([np.r_[1, 0, 0, pair], np.r_[1, 0, 0, other]])
+    b = np.array([np.r_[1, 0, 0, other], np.r_[1, 0, 0, reals]])
+    out = align_sections({(0,): a, (1,): b}, (2,), Ts)
+    row = int(np.argmin(np.abs(out[0, :, 4] - pair[1])))
+    np.testing.assert_allclose(out[1, row, 3:], reals, atol=1e-12)
