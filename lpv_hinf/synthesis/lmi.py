@@ -271,7 +271,11 @@ def _solve(problem: cp.Problem, solver: str, options: dict[str, Any]) -> float:
         with warnings.catch_warnings():
             # "solution may be inaccurate": the status says so, and every result is verified
             warnings.simplefilter("ignore", UserWarning)
-            problem.solve(solver=solver, **options)
+            # warm_start=False: a cached problem re-solved with new Parameter values must
+            # give the same answer as a fresh one (a warm-started Clarabel keeps the previous
+            # point's data scaling), so a grid point does not depend on which points its
+            # worker solved before it (resume, process pool and dask give the same table)
+            problem.solve(solver=solver, **{"warm_start": False, **options})
     except (cp.error.SolverError, ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
         # cvxpy wraps most solver failures; CVXOPT can also leak its own arithmetic errors
         raise SolverError(f"{solver} failed: {type(exc).__name__}: {exc}") from None

@@ -573,7 +573,7 @@ def _check_solver(solver: Any) -> str:
 def _solve(problem: cp.Problem, solver: str, options: dict[str, Any]) -> float:
     t0 = time.perf_counter()
     try:
-        problem.solve(solver=solver, **options)
+        problem.solve(solver=solver, **{"warm_start": False, **options})  # reproducible re-solves
     except (cp.error.SolverError, ArithmeticError, np.linalg.LinAlgError) as exc:
         # (CVXOPT can raise ZeroDivisionError from inside its iterations.)
         raise SolverError(f"{solver} failed: {type(exc).__name__}: {exc}") from None
@@ -635,7 +635,7 @@ def _null(M: np.ndarray) -> np.ndarray:
         return np.eye(M.shape[1])
     _, s, vt = la.svd(M)
     tol = max(M.shape) * np.finfo(float).eps * (s[0] if s.size else 1.0)
-    return vt[int(np.sum(s > tol)):].T
+    return vt[int(np.sum(s > tol)) :].T
 
 
 def _annihilator(Bx: np.ndarray, Dz: np.ndarray) -> np.ndarray:
@@ -881,7 +881,7 @@ def lpv_norm(
     E1 = np.zeros((mk, n))
     E1[:n] = np.eye(n)
     E2 = np.zeros((mk, m))
-    E2[n:n + m] = np.eye(m)
+    E2[n : n + m] = np.eye(m)
     phig = -np.diag(np.r_[np.zeros(n), np.ones(m + p)]).ravel(order="F")
     cons = []
     maps = []  # (Phi, c) of every LMI, for the certificate
@@ -892,13 +892,15 @@ def lpv_norm(
             cons.append(X << bound * In)
         # vec of [[A'X + X A, X B, C'], [B'X, 0, D'], [C, D, 0]] and of the rate term E1 Xd E1'.
         PhiG = (
-            np.kron(E1 @ As[j].T, E1) + np.kron(E1, E1 @ As[j].T) + np.kron(E2 @ Bs[j].T, E1)
+            np.kron(E1 @ As[j].T, E1)
+            + np.kron(E1, E1 @ As[j].T)
+            + np.kron(E2 @ Bs[j].T, E1)
             + np.kron(E1, E2 @ Bs[j].T)
         )
         PhiH = np.kron(E1, E1)
         cmat = np.zeros((mk, mk))
-        cmat[n + m:, :n] = Cs[j]
-        cmat[n + m:, n:n + m] = D[j]
+        cmat[n + m :, :n] = Cs[j]
+        cmat[n + m :, n : n + m] = D[j]
         c = (cmat + cmat.T).ravel(order="F")
         seen = set()
         for v in verts_s:
@@ -1107,9 +1109,7 @@ def _channel_scaling(Dm: np.ndarray, Bm: np.ndarray, axis: int) -> np.ndarray:
     return 1.0 / np.where(ref > 0, ref, 1.0)
 
 
-def _scale_synthesis(
-    M: dict[str, np.ndarray], scale: Any
-) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+def _scale_synthesis(M: dict[str, np.ndarray], scale: Any) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Conditioning of the gridded plant (all transformations constant over the grid).
 
     ``u = du * u~`` and ``y~ = dy * y`` (diagonal, :func:`_channel_scaling`),
@@ -1166,10 +1166,12 @@ def _x_lmi_maps(A, B1, C1, D11, W, nz, nw):
     with the rows of ``W`` ordered ``(x, z, w)``.
     """
     n = A.shape[0]
-    Wx, Wz, Ww = W[:n], W[n:n + nz], W[n + nz:]
+    Wx, Wz, Ww = W[:n], W[n : n + nz], W[n + nz :]
     PhiG = (
-        np.kron(Wx.T, Wx.T @ A) + np.kron(Wx.T @ A, Wx.T)
-        + np.kron(Wz.T @ C1, Wx.T) + np.kron(Wx.T, Wz.T @ C1)
+        np.kron(Wx.T, Wx.T @ A)
+        + np.kron(Wx.T @ A, Wx.T)
+        + np.kron(Wz.T @ C1, Wx.T)
+        + np.kron(Wx.T, Wz.T @ C1)
     )
     PhiH = np.kron(Wx.T, Wx.T)
     phig = -(Wz.T @ Wz + Ww.T @ Ww).ravel(order="F")
@@ -1185,9 +1187,11 @@ def _y_lmi_maps(A, B1, C1, D11, W, nw, nz):
     with the rows of ``W`` ordered ``(x, w, z)``.
     """
     n = A.shape[0]
-    Vx, Vw, Vz = W[:n], W[n:n + nw], W[n + nw:]
+    Vx, Vw, Vz = W[:n], W[n : n + nw], W[n + nw :]
     PhiG = (
-        np.kron(Vx.T, Vx.T @ A.T) + np.kron(Vx.T @ A.T, Vx.T) + np.kron(Vw.T @ B1.T, Vx.T)
+        np.kron(Vx.T, Vx.T @ A.T)
+        + np.kron(Vx.T @ A.T, Vx.T)
+        + np.kron(Vw.T @ B1.T, Vx.T)
         + np.kron(Vx.T, Vw.T @ B1.T)
     )
     PhiH = np.kron(Vx.T, Vx.T)
@@ -1330,7 +1334,7 @@ class _PointReconstruction:
         )
         Q = np.block([[np.eye(n), Z((n, n)), Z((n, nw)), Z((n, nz))], [Z((ny, n)), C2, D21, Z((ny, nz))]])
         Ea = np.zeros((mk, n))
-        Ea[n:2 * n] = np.eye(n)  # A~_i sits in block (2, 1)
+        Ea[n : 2 * n] = np.eye(n)  # A~_i sits in block (2, 1)
         Eq = np.zeros((n, mk))
         Eq[:, :n] = np.eye(n)
         Phi_theta = _vec_sym_map(Pt, Q, mk)
@@ -1343,7 +1347,7 @@ class _PointReconstruction:
             Psi = Psi0.copy()
             for i in range(self.nrate):
                 Psi[:n, :n] -= nu_v[i] * Xds[i]
-                Psi[n:2 * n, n:2 * n] += nu_v[i] * Yds[i]
+                Psi[n : 2 * n, n : 2 * n] += nu_v[i] * Yds[i]
             Psi = 0.5 * (Psi + Psi.T)
             Phi = np.hstack([Phi_theta] + [nu_v[i] * Phi_a for i in range(self.nrate)])
             self.constraints.append(_sym(_unvec(Phi @ theta + Psi.ravel(order="F"), mk)) << -eps * np.eye(mk))
@@ -1456,8 +1460,19 @@ def _lpv_certificate(S, Fx, Fy, Xv, Yv, dXv, dYv, ctrl, verts_used, level, Nc) -
             Mtd = la.solve(Nc, -Yd @ X - Y @ Xd)  # d/dt M'
             Pi1d = np.block([[Xd, Z], [Mtd, Z]])
             Acl, Bcl, Ccl, Dcl = _closed_loop(
-                S["A"][j], S["B1"][j], S["B2"][j], S["C1"][j], S["C2"][j], S["D11"][j], S["D12"][j],
-                S["D21"][j], np.zeros((S["C2"].shape[1], S["B2"].shape[2])), AK, BK, CK, DK,
+                S["A"][j],
+                S["B1"][j],
+                S["B2"][j],
+                S["C1"][j],
+                S["C2"][j],
+                S["D11"][j],
+                S["D12"][j],
+                S["D21"][j],
+                np.zeros((S["C2"].shape[1], S["B2"].shape[2])),
+                AK,
+                BK,
+                CK,
+                DK,
             )
             dV = la.block_diag(Xd, Yd) - Pi1d.T @ Pi2 - Pi2.T @ Pi1d
             L11 = dV + Pi2.T @ Acl @ Pi1 + Pi1.T @ Acl.T @ Pi2
@@ -1718,8 +1733,19 @@ def lpv_synthesis(
     if verify:
         for j in range(N):
             Acl, Bcl, Ccl, Dcl = _closed_loop(
-                Mfull["A"][j], Mfull["B1"][j], Mfull["B2"][j], Mfull["C1"][j], Mfull["C2"][j],
-                Mfull["D11"][j], Mfull["D12"][j], Mfull["D21"][j], D22[j], Ak[j], Bk[j], Ck[j], Dk[j],
+                Mfull["A"][j],
+                Mfull["B1"][j],
+                Mfull["B2"][j],
+                Mfull["C1"][j],
+                Mfull["C2"][j],
+                Mfull["D11"][j],
+                Mfull["D12"][j],
+                Mfull["D21"][j],
+                D22[j],
+                Ak[j],
+                Bk[j],
+                Ck[j],
+                Dk[j],
             )
             frozen[j] = _hinf(Acl, Bcl, Ccl, Dcl)
             if not math.isfinite(frozen[j]) and zero_rate_covered:
