@@ -94,8 +94,16 @@ def test_gamma_is_rechecked_independently(paper_design):
 
 def test_design_json_follows_the_contract(paper_design):
     doc = paper_design.to_json()
-    assert set(doc["axis"]) >= {"motor_inertia", "link_inertia", "gear_ratio", "stiffness", "damping",
-                                "motor_friction", "link_friction", "torque_constant"}
+    assert set(doc["axis"]) >= {
+        "motor_inertia",
+        "link_inertia",
+        "gear_ratio",
+        "stiffness",
+        "damping",
+        "motor_friction",
+        "link_friction",
+        "torque_constant",
+    }
     assert doc["weights"] == "zero-preserving"
     for loop in ("velocity", "position"):
         d = doc[loop]

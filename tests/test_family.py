@@ -12,16 +12,25 @@ from lpv_hinf.workflow.family import align_sections, build_table, family_options
 from lpv_hinf.workflow.gridfile import parse_grid
 
 AXIS = {
-    "motor_inertia": 0.009665199381804842, "link_inertia": 1547.0, "gear_ratio": 237.85342794284657,
-    "stiffness": 2401201.61293671, "damping": 2003.0954025023814, "motor_friction": 0.009938086488590918,
-    "link_friction": 7.86558869341982, "torque_constant": 1.053589, "current_limit": 40.0,
+    "motor_inertia": 0.009665199381804842,
+    "link_inertia": 1547.0,
+    "gear_ratio": 237.85342794284657,
+    "stiffness": 2401201.61293671,
+    "damping": 2003.0954025023814,
+    "motor_friction": 0.009938086488590918,
+    "link_friction": 7.86558869341982,
+    "torque_constant": 1.053589,
+    "current_limit": 40.0,
 }
 
 
 @pytest.fixture(scope="module")
 def grid():
-    d = {"name": "t", "axis": AXIS, "schedule": {"link_inertia": {"values": [1300.0, 1800.0]},
-                                                   "stiffness": {"values": [2.2e6, 2.6e6]}}}
+    d = {
+        "name": "t",
+        "axis": AXIS,
+        "schedule": {"link_inertia": {"values": [1300.0, 1800.0]}, "stiffness": {"values": [2.2e6, 2.6e6]}},
+    }
     return parse_grid(d, "t.toml", text=json.dumps(d))
 
 
@@ -59,8 +68,15 @@ def test_resume_after_a_kill_gives_the_same_results(grid, full_run, tmp_path):
     files[0].unlink()
     files[1].write_text('{"index": [0, ')
     calls = []
-    res2 = run_family(grid, options=family_options(grid), workers=1, checkpoint=ck2, resume=True,
-                      progress=False, on_result=calls.append)
+    res2 = run_family(
+        grid,
+        options=family_options(grid),
+        workers=1,
+        checkpoint=ck2,
+        resume=True,
+        progress=False,
+        on_result=calls.append,
+    )
     assert len(calls) == 2  # only the missing and the torn point were redone
     for idx, r in res.items():
         np.testing.assert_array_equal(np.asarray(r.velocity_sos), np.asarray(res2[idx].velocity_sos))
@@ -71,10 +87,13 @@ def test_resume_refuses_another_grid(grid, full_run, tmp_path):
     from lpv_hinf.errors import GridFileError
 
     _, ck = full_run
-    other = parse_grid({"axis": AXIS, "schedule": {"link_inertia": {"values": [1000.0, 2000.0]}}}, "o.toml",
-                       text="other")
+    other = parse_grid(
+        {"axis": AXIS, "schedule": {"link_inertia": {"values": [1000.0, 2000.0]}}}, "o.toml", text="other"
+    )
     with pytest.raises(GridFileError, match="different grid"):
-        run_family(other, options=family_options(other), workers=1, checkpoint=ck, resume=True, progress=False)
+        run_family(
+            other, options=family_options(other), workers=1, checkpoint=ck, resume=True, progress=False
+        )
 
 
 def test_a_failed_point_is_recorded_with_its_reason(grid, full_run):

@@ -7,14 +7,25 @@ from lpv_hinf.errors import GridFileError
 from lpv_hinf.workflow.gridfile import grid_points, load_axis_file, load_grid_file, parse_grid
 
 AXIS = {
-    "motor_inertia": 9.6652e-3, "link_inertia": 1547.0, "gear_ratio": 237.85, "stiffness": 2.4012e6,
-    "damping": 2003.1, "motor_friction": 9.938e-3, "link_friction": 7.866, "torque_constant": 1.053589,
+    "motor_inertia": 9.6652e-3,
+    "link_inertia": 1547.0,
+    "gear_ratio": 237.85,
+    "stiffness": 2.4012e6,
+    "damping": 2003.1,
+    "motor_friction": 9.938e-3,
+    "link_friction": 7.866,
+    "torque_constant": 1.053589,
 }
 
 
 def doc(**over):
-    d = {"axis": dict(AXIS), "schedule": {"link_inertia": {"range": [900.0, 2500.0], "count": 3},
-                                          "stiffness": {"values": [2e6, 2.4e6]}}}
+    d = {
+        "axis": dict(AXIS),
+        "schedule": {
+            "link_inertia": {"range": [900.0, 2500.0], "count": 3},
+            "stiffness": {"values": [2e6, 2.4e6]},
+        },
+    }
     d.update(over)
     return d
 
@@ -43,13 +54,19 @@ def test_log_spacing_and_order():
         (lambda d: d["axis"].update(stiffness=-1.0), "stiffness must be > 0"),
         (lambda d: d["schedule"].update(link_inertia={"values": []}), "schedule.link_inertia.values"),
         (lambda d: d["schedule"].update(stiffness={"values": [3e6, 2e6]}), "strictly increasing"),
-        (lambda d: d["schedule"].update(link_inertia={"range": [-5.0, 10.0], "count": 3}), "link_inertia must be > 0"),
+        (
+            lambda d: d["schedule"].update(link_inertia={"range": [-5.0, 10.0], "count": 3}),
+            "link_inertia must be > 0",
+        ),
         (lambda d: d["schedule"].update(speed={"values": [1.0]}), "not a physical parameter"),
         (lambda d: d["schedule"]["stiffness"].update(step=2), "unknown key 'step'"),
         (lambda d: d.update(sample_time=0.0), "sample_time must be > 0"),
         (lambda d: d.update(solver="MOSEK"), "solver must be one of"),
         (lambda d: d.update(specs={"rise_time": 0.1}), "missing key specs."),
-        (lambda d: d.update(specs={"rise_time": 0.2, "settling_time": 0.1, "overshoot": 0.05}), "settling_time"),
+        (
+            lambda d: d.update(specs={"rise_time": 0.2, "settling_time": 0.1, "overshoot": 0.05}),
+            "settling_time",
+        ),
         (lambda d: d.update(schedule={}), "schedule"),
     ],
 )

@@ -44,7 +44,11 @@ from lpv_hinf.synthesis.lpv_grid import (  # noqa: E402
 # copies of the published cases are kept in tests/data/external (originals: shared/reference/external)
 _HERE = pathlib.Path(__file__).resolve().parent
 REF_DIR = next(
-    (d for d in (_HERE / "data" / "external", _HERE.parents[1] / "shared" / "reference" / "external") if d.exists()),
+    (
+        d
+        for d in (_HERE / "data" / "external", _HERE.parents[1] / "shared" / "reference" / "external")
+        if d.exists()
+    ),
     _HERE / "data" / "external",
 )
 PENI_SEILER = REF_DIR / "lpvtools_grid_analysis_peni_seiler.json"
@@ -250,8 +254,20 @@ def test_wu96_frozen_closed_loops_are_checked_independently(wu96):
     norms = []
     for j in range(7):
         A, B, C, D = sys.A[j], sys.B[j], sys.C[j], sys.D[j]
-        cl = _lft(A, B[:, :5], B[:, 5:], C[:4], C[4:], D[:4, :5], D[:4, 5:], D[4:, :5],
-                  res.Ak[j], res.Bk[j], res.Ck[j], res.Dk[j])
+        cl = _lft(
+            A,
+            B[:, :5],
+            B[:, 5:],
+            C[:4],
+            C[4:],
+            D[:4, :5],
+            D[:4, 5:],
+            D[4:, :5],
+            res.Ak[j],
+            res.Bk[j],
+            res.Ck[j],
+            res.Dk[j],
+        )
         norms.append(_ab13dd(*cl))
     np.testing.assert_allclose(norms, res.frozen_norms, rtol=1e-6)
     assert max(norms) <= res.gamma
@@ -286,14 +302,35 @@ def test_wu96_rate_dependent_controller_meets_the_rate_bounded_lmi(wu96):
         A, B, C, D = sys.A[j], sys.B[j], sys.C[j], sys.D[j]
         for nu in (-5.0, 5.0):
             AK = res.Ak[j] + nu * res.Ak_rate[j, 0]
-            Acl, Bcl, Ccl, Dcl = _lft(A, B[:, :5], B[:, 5:], C[:4], C[4:], D[:4, :5], D[:4, 5:],
-                                      D[4:, :5], AK, res.Bk[j], res.Ck[j], res.Dk[j])
+            Acl, Bcl, Ccl, Dcl = _lft(
+                A,
+                B[:, :5],
+                B[:, 5:],
+                C[:4],
+                C[4:],
+                D[:4, :5],
+                D[:4, 5:],
+                D[4:, :5],
+                AK,
+                res.Bk[j],
+                res.Ck[j],
+                res.Dk[j],
+            )
             Pi1d = np.block([[nu * dX, Z], [la.solve(Nc, -nu * (dY @ X + Y @ dX)), Z]])
-            L11 = (la.block_diag(nu * dX, nu * dY) - Pi1d.T @ Pi2 - Pi2.T @ Pi1d
-                   + Pi2.T @ Acl @ Pi1 + Pi1.T @ Acl.T @ Pi2)
-            M0 = np.block([[L11, Pi2.T @ Bcl, Pi1.T @ Ccl.T],
-                           [Bcl.T @ Pi2, np.zeros((5, 5)), Dcl.T],
-                           [Ccl @ Pi1, Dcl, np.zeros((4, 4))]])
+            L11 = (
+                la.block_diag(nu * dX, nu * dY)
+                - Pi1d.T @ Pi2
+                - Pi2.T @ Pi1d
+                + Pi2.T @ Acl @ Pi1
+                + Pi1.T @ Acl.T @ Pi2
+            )
+            M0 = np.block(
+                [
+                    [L11, Pi2.T @ Bcl, Pi1.T @ Ccl.T],
+                    [Bcl.T @ Pi2, np.zeros((5, 5)), Dcl.T],
+                    [Ccl @ Pi1, Dcl, np.zeros((4, 4))],
+                ]
+            )
             G = la.block_diag(np.zeros((2 * n, 2 * n)), np.eye(9))
             lo, hi = 0.0, 2.0 * res.gamma
             for _ in range(50):  # smallest level with M0 - g G < 0
@@ -370,8 +407,9 @@ def test_bad_grids_and_shapes_are_rejected():
     with pytest.raises(SynthesisError, match="strictly increasing"):
         GriddedLPV({"a": [1.0, 1.0]}, -np.eye(1), np.ones((1, 1)), np.ones((1, 1)), np.zeros((1, 1)))
     with pytest.raises(SynthesisError, match="shape"):
-        GriddedLPV({"a": [0.0, 1.0, 2.0]}, np.zeros((2, 1, 1)), np.ones((1, 1)), np.ones((1, 1)),
-                   np.zeros((1, 1)))
+        GriddedLPV(
+            {"a": [0.0, 1.0, 2.0]}, np.zeros((2, 1, 1)), np.ones((1, 1)), np.ones((1, 1)), np.zeros((1, 1))
+        )
     with pytest.raises(SynthesisError, match="B has"):
         GriddedLPV({"a": [0.0]}, -np.eye(2), np.ones((1, 1)), np.ones((1, 2)), np.zeros((1, 1)))
     with pytest.raises(SynthesisError, match="NaN"):

@@ -92,10 +92,15 @@ def test_bad_weights_are_rejected_with_a_message():
         zero_preserving_weights(control.tf([1, -1], [1, 2, 3]), PAPER_SPECS)
 
 
-@pytest.mark.parametrize("kw", [dict(rise_time=-1, settling_time=1, overshoot=0.05),
-                                dict(rise_time=0.2, settling_time=0.1, overshoot=0.05),
-                                dict(rise_time=0.1, settling_time=0.2, overshoot=1.5),
-                                dict(rise_time=float("nan"), settling_time=0.2, overshoot=0.05)])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(rise_time=-1, settling_time=1, overshoot=0.05),
+        dict(rise_time=0.2, settling_time=0.1, overshoot=0.05),
+        dict(rise_time=0.1, settling_time=0.2, overshoot=1.5),
+        dict(rise_time=float("nan"), settling_time=0.2, overshoot=0.05),
+    ],
+)
 def test_infeasible_specs(kw):
     with pytest.raises(SpecError):
         TimeSpecs(**kw)
@@ -105,6 +110,7 @@ def test_zpk_ss_keeps_lightly_damped_roots_exact():
     z = np.array([-0.01 + 40j, -0.01 - 40j, -3000.0, -0.02])
     p = np.array([-1e-3, -5 + 60j, -5 - 60j, -2000.0, -2500.0])
     s = zpk_ss(z, p, 3.0)
+
     def key(r):
         return np.array(sorted(r, key=lambda x: (round(abs(x), 6), x.imag)))
 

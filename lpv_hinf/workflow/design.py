@@ -425,4 +425,3 @@ def design_axis(
         raise SynthesisError(f"position loop: {exc}") from None
     base = baseline_design(axis, specs, pspecs, options.sample_time) if options.baseline else None
     return AxisDesign(axis, specs, pspecs, options, vel, pos, base, elapsed=time.perf_counter() - t0)
-
