@@ -72,11 +72,13 @@ from typing import Any  # noqa: E402
 import control  # noqa: E402
 import numpy as np  # noqa: E402
 
+from lpv_hinf.analysis import metrics as metrics_mod  # noqa: E402
 from lpv_hinf.analysis.norms import hinf_norm, is_stable  # noqa: E402
 from lpv_hinf.errors import LpvHinfError  # noqa: E402
 from lpv_hinf.model.axis import AxisParameters  # noqa: E402
 from lpv_hinf.synthesis import hinf as hinf_mod  # noqa: E402
 from lpv_hinf.synthesis import lmi as lmi_mod  # noqa: E402
+from lpv_hinf.synthesis import reduce as reduce_mod  # noqa: E402
 from lpv_hinf.synthesis.genplant import GeneralizedPlant  # noqa: E402
 from lpv_hinf.synthesis.hinf import minimal_plant, synthesize  # noqa: E402
 from lpv_hinf.synthesis.lmi import clear_problem_cache, hinfsyn_lmi, lmi_gamma  # noqa: E402
@@ -1095,31 +1097,18 @@ def profile_point(grid: GridFile, idx: tuple[int, ...], out_dir: Path) -> dict[s
     return res
 
 
-def crossover_vectorized(L: control.LTI) -> float:
-    """Prototype of ``reduce.crossover_frequency`` with the frequency response vectorized.
+def freqresp_per_frequency(sys: control.LTI, w: np.ndarray) -> np.ndarray:
+    """The frequency response as the package computed it before this benchmark's change.
 
-    Same frequency grid and interpolation; ``|L(jw)|`` from one batched solve
-    ``(jw I - A) X = B`` over all 4000 frequencies instead of one SLICOT TB05AD
-    call per frequency through python-control.
+    python-control's ``sys(x)``: one SLICOT TB05AD call per frequency (the
+    package now uses :func:`lpv_hinf.frequency.freqresp`, one eigendecomposition or
+    one batched solve for the whole grid).  Running a point with this patched in
+    measures "before" against "after" in the same run.
     """
-    Ls = control.ss(L)
-    A, B, C, D = (np.asarray(m, float) for m in (Ls.A, Ls.B, Ls.C, Ls.D))
-    poles = np.abs(np.linalg.eigvals(A)) if A.size else np.array([1.0])
-    w = np.logspace(-3, math.log10(1e3 * max(1.0, float(np.max(poles)))), 4000)
-    if A.size:
-        M = 1j * w[:, None, None] * np.eye(A.shape[0])[None] - A[None]
-        X = np.linalg.solve(M, np.broadcast_to(B[None].astype(complex), (w.size, *B.shape)))
-        resp = (C[None] @ X)[:, 0, 0] + D[0, 0]
-    else:
-        resp = np.full(w.size, D[0, 0], complex)
-    mag = np.abs(resp)
-    idx = np.nonzero(np.diff(np.sign(mag - 1.0)))[0]
-    if idx.size == 0:
-        raise LpvHinfError("the loop gain never crosses 1: no crossover frequency")
-    i = idx[-1]
-    lm0, lm1 = math.log(mag[i]), math.log(mag[i + 1])
-    f = -lm0 / (lm1 - lm0)
-    return float(math.exp(math.log(w[i]) + f * (math.log(w[i + 1]) - math.log(w[i]))))
+    s = control.ss(sys)
+    w = np.asarray(w, float)
+    x = np.exp(1j * w * float(s.dt)) if s.isdtime(strict=True) else 1j * w
+    return np.asarray(s(x)).reshape(w.shape)
 
 
 #: Prototype speed-ups: name -> (what, [(object, attribute, replacement), ...])
@@ -1130,16 +1119,12 @@ PROTOTYPES: dict[str, tuple[str, list[tuple[Any, str, Any]]]] = {
         "reconstruction)",
         [(hinf_mod, "lmi_gamma", functools.partial(lmi_gamma, rebalance=False))],
     ),
-    "vectorized crossover": (
-        "crossover_frequency with the frequency response from one batched linear solve instead of 4000 "
-        "TB05AD calls",
-        [(design_mod, "crossover_frequency", crossover_vectorized)],
+    "before: per-frequency response": (
+        "the code before the change (BEFORE, not a speed-up: its ratio < 1 is after/before): crossover "
+        "and margins from python-control's per-frequency TB05AD calls instead of lpv_hinf.frequency",
+        [(reduce_mod, "freqresp", freqresp_per_frequency), (metrics_mod, "freqresp", freqresp_per_frequency)],
     ),
 }
-PROTOTYPES["both"] = (
-    "both of the above",
-    PROTOTYPES["one stage-1 SDP"][1] + PROTOTYPES["vectorized crossover"][1],
-)
 
 
 def _rel_changes(a: PointResult, b: PointResult) -> dict[str, Any]:

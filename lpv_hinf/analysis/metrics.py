@@ -23,6 +23,7 @@ import control
 import numpy as np
 import scipy.signal as sig
 
+from ..frequency import freqresp
 from .loops import ClosedLoop, timebase
 from .norms import hinf_norm, is_stable
 
@@ -179,21 +180,6 @@ def _sens(L: control.StateSpace) -> tuple[control.StateSpace, control.StateSpace
     S = control.ss(As, Bs, Cs, [[k]], dt)
     T = control.ss(As, Bs, -Cs, [[1.0 - k]], dt)
     return S, T
-
-
-def freqresp(sys: control.StateSpace, w: np.ndarray) -> np.ndarray:
-    """SISO frequency response at ``w`` [rad/s] by one eigendecomposition (fallback: python-control)."""
-    s = control.ss(sys)
-    x = np.exp(1j * w * float(s.dt)) if s.isdtime(strict=True) else 1j * w
-    A, B, C, D = (np.asarray(m, float) for m in (s.A, s.B, s.C, s.D))
-    if A.shape[0] == 0:
-        return np.full(w.shape, complex(D.reshape(())))
-    lam, V = np.linalg.eig(A)
-    if np.linalg.cond(V) > 1e8:
-        return np.asarray(s(x)).reshape(-1)
-    cv = (C @ V).reshape(-1)
-    vb = np.linalg.solve(V, B).reshape(-1)
-    return (cv * vb)[None, :] @ (1.0 / (x[None, :] - lam[:, None])) + complex(D.reshape(()))
 
 
 def classical_margins(L: control.StateSpace, *, n_freq: int = 4000) -> tuple[float, float]:

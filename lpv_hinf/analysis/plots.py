@@ -17,6 +17,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..frequency import freqresp  # noqa: E402
 from .loops import ClosedLoop  # noqa: E402
 from .metrics import simulate  # noqa: E402
 
@@ -27,9 +28,7 @@ Curve = tuple[str, ClosedLoop, dict]  # label, loop, matplotlib style
 
 def freq_mag(sys: control.LTI, w: np.ndarray) -> np.ndarray:
     """|sys(jw)| (or |sys(e^{jwTs})| for discrete systems)."""
-    s = control.ss(sys)
-    x = np.exp(1j * w * float(s.dt)) if s.isdtime(strict=True) else 1j * w
-    return np.abs(np.asarray(s(x)).reshape(-1))
+    return np.abs(freqresp(sys, w))
 
 
 def plot_weights(
@@ -113,12 +112,8 @@ def plot_bode(controllers: Sequence[tuple[str, control.LTI]], path: str | Path, 
     fig, axs = plt.subplots(2, 1, figsize=(7, 6), sharex=True, constrained_layout=True)
     for label, K in controllers:
         s = control.ss(K)
-        if s.isdtime(strict=True):
-            ww = w[w < math.pi / float(s.dt)]
-            h = np.asarray(s(np.exp(1j * ww * float(s.dt)))).reshape(-1)
-        else:
-            ww = w
-            h = np.asarray(s(1j * ww)).reshape(-1)
+        ww = w[w < math.pi / float(s.dt)] if s.isdtime(strict=True) else w
+        h = freqresp(s, ww)
         axs[0].loglog(ww, np.abs(h), label=label)
         axs[1].semilogx(ww, np.degrees(np.unwrap(np.angle(h))), label=label)
     axs[0].set_ylabel("|K| [A s/rad or 1/s]")
