@@ -24,6 +24,7 @@ import control
 import numpy as np
 
 from ..errors import SynthesisError
+from ..frequency import freqresp
 from ..roots import conjugate_groups
 
 __all__ = ["Simplification", "simplify_controller", "zpk", "from_zpk", "crossover_frequency"]
@@ -79,7 +80,7 @@ def crossover_frequency(L: control.LTI) -> float:
     Ls = control.ss(L)
     poles = np.abs(np.linalg.eigvals(np.asarray(Ls.A))) if Ls.nstates else np.array([1.0])
     w = np.logspace(-3, math.log10(1e3 * max(1.0, float(np.max(poles)))), 4000)
-    mag = np.abs(np.asarray(Ls(1j * w)).reshape(-1))
+    mag = np.abs(freqresp(Ls, w))
     idx = np.nonzero(np.diff(np.sign(mag - 1.0)))[0]
     if idx.size == 0:
         raise SynthesisError("the loop gain never crosses 1: no crossover frequency")
@@ -96,9 +97,12 @@ def simplify_controller(
     crossover: float,
     far_factor: float = 20.0,
     cancel_tol: float = 0.02,
+    slow_factor: float = 0.25,
+    slow_cancel_tol: float = 0.0,
     snap_factor: float = 0.01,
     integrator: bool = True,
     max_frequency: float | None = None,
+    remove_far_zeros: bool = True,
 ) -> Simplification:
     """Simplify a SISO controller while keeping its crossover behaviour.
 
@@ -113,6 +117,17 @@ def simplify_controller(
         ``max_frequency``) are removed.
     cancel_tol : float
         A pole and a zero closer than ``cancel_tol * |pole|`` cancel.
+    slow_factor, slow_cancel_tol : float
+        A pole and a zero that both lie below ``slow_factor * crossover`` cancel
+        when closer than ``slow_cancel_tol * |pole|``.  Such a slow dipole only
+        changes the loop gain far below crossover, where it is large anyway, but
+        in closed loop it leaves a tail with the time constant of the zero and a
+        residue about equal to the pole-zero gap: a few per cent of gap at
+        0.05 rad/s is a 20 s creep that wrecks the 2 % settling time.  Whether
+        such a pair appears at all also changes from one grid point to the next,
+        which breaks coefficient interpolation between them.  Default 0 (off):
+        the velocity loop's slow dipole is the disturbance dipole its weights
+        put there on purpose; the position loop turns it on.
     snap_factor : float
         A real pole with ``|p| < snap_factor * crossover`` becomes ``s = 0``
         (only when ``integrator`` is True: velocity loop).
@@ -120,6 +135,13 @@ def simplify_controller(
         Snap the slowest real pole to an integrator.
     max_frequency : float, optional
         Absolute limit (e.g. a fraction of the Nyquist frequency).
+    remove_far_zeros : bool
+        Apply the two limits above to zeros as well as poles.  A schedule keeps
+        its far zeros (False): a zero that leaves for infinity between two grid
+        points moves continuously to ``z = -1`` under Tustin, whereas removing it
+        once it passes the limit is a jump between neighbouring controllers.  Far
+        poles always go (beyond Nyquist they would become lightly damped
+        discrete poles near ``z = -1``).
     """
     z, p, k = zpk(K)
     rep = Simplification(controller=control.tf(K), crossover=float(crossover), order_before=len(p))
@@ -139,7 +161,9 @@ def simplify_controller(
                 kept.append(g)
         return kept, gain
 
-    zg, k = drop(conjugate_groups(z), "zero", k)
+    zg = conjugate_groups(z)
+    if remove_far_zeros:
+        zg, k = drop(zg, "zero", k)
     pg, k = drop(conjugate_groups(p), "pole", k)
 
     # cancel near-coincident pole and zero groups of the same kind (real/real,
@@ -158,7 +182,10 @@ def simplify_controller(
                 if zz.size != pp.size:
                     continue
                 d = float(np.max(np.abs(np.sort_complex(zz) - np.sort_complex(pp))))
-                if d < cancel_tol * max(float(np.min(np.abs(pp))), 1e-12) and (best is None or d < best[0]):
+                mag = float(np.min(np.abs(pp)))
+                slow = max(float(np.max(np.abs(pp))), float(np.max(np.abs(zz)))) < slow_factor * wc
+                tol = max(cancel_tol, slow_cancel_tol) if slow else cancel_tol
+                if d < tol * max(mag, 1e-12) and (best is None or d < best[0]):
                     best = (d, i, j)
         if best is None:
             break
