@@ -74,7 +74,9 @@ class DesignOptions:
     far_factor: float = 20.0
     position_far_factor: float = 20.0
     cancel_tol: float = 0.02
-    position_model_order: int = 6
+    position_slow_cancel_tol: float = 0.25
+    remove_far_zeros: bool = True
+    position_model_order: int = 8
     evaluate_robustness: bool = True
     baseline: bool = True
     cross_check: bool = True
@@ -258,8 +260,10 @@ def _synthesize_loop(
         crossover=crossover_frequency(L_of(K)),
         far_factor=far_factor,
         cancel_tol=options.cancel_tol,
+        slow_cancel_tol=options.position_slow_cancel_tol if name == "position" else 0.0,
         integrator=integrator,
         max_frequency=0.5 * nyq,
+        remove_far_zeros=options.remove_far_zeros,
     )
     Kc = simp.controller
     wc = crossover_frequency(L_of(Kc))
@@ -307,7 +311,7 @@ def position_plant_tf(
     return control.tf(num, np.polymul(den, [1.0, float(integrator_shift)]))
 
 
-def reduced_velocity_loop(axis: AxisParameters, Cv: control.LTI, *, order: int = 6) -> control.StateSpace:
+def reduced_velocity_loop(axis: AxisParameters, Cv: control.LTI, *, order: int = 8) -> control.StateSpace:
     """The closed velocity loop ``omega_m / omega_ref`` reduced by balanced truncation.
 
     The position loop is designed on this model: the closed velocity loop has slow,
@@ -315,8 +319,13 @@ def reduced_velocity_loop(axis: AxisParameters, Cv: control.LTI, *, order: int =
     poles next to them) that a position controller designed on the full model
     would cancel exactly at each grid point and miss in between.  Truncation
     removes them (their Hankel singular values are tiny) and keeps the dominant
-    dynamics and the anti-resonance zeros; on the paper axis order 6 leaves a
-    relative error of about 1.5 %.  The true full loop is used for every metric.
+    dynamics and the anti-resonance zeros.  The order sits at a gap of the Hankel
+    singular values that holds over the whole paper grid (the 8th is 1.7-7 times
+    the 9th): at a cut between two nearly equal values (order 6: the 6th and 7th
+    agree to 1 % at the high-inertia edge) the truncation keeps one mode at one
+    grid point and the other at the next, the position controller changes
+    structure between them and its interpolation fails.  The true full loop is
+    used for every metric.
     """
     Tv = control.ss(position_plant_tf(axis, Cv) * control.tf([1.0, 0.0], [1.0]))
     Tv = control.ss(control.minreal(Tv, tol=1e-9, verbose=False))
