@@ -131,3 +131,19 @@ def test_align_sections_keeps_a_splitting_pair_in_one_row():
     out = align_sections({(0,): a, (1,): b}, (2,), Ts)
     row = int(np.argmin(np.abs(out[0, :, 4] - pair[1])))
     np.testing.assert_allclose(out[1, row, 3:], reals, atol=1e-12)
+
+
+def test_align_sections_pairs_real_roots_by_their_tracks():
+    # point 0 has four real poles, given in rows (0.6, 0.5) and (0.985, 0.2); at point 1
+    # the two slowest-moving tracks (0.985 and 0.6) are one complex pair.  The rows must
+    # follow the tracks: (0.985, 0.6) in the row of the pair, (0.5, 0.2) in the other,
+    # so that each row's coefficients go continuously from one point to the next.
+    Ts = 1e-3
+    a = np.array([np.r_[1, 0, 0, np.poly([0.6, 0.5])], np.r_[1, 0, 0, np.poly([0.985, 0.2])]])
+    pair = np.poly([0.95 + 0.02j, 0.95 - 0.02j]).real
+    b = np.array([np.r_[1, 0, 0, pair], np.r_[1, 0, 0, np.poly([0.5, 0.2])]])
+    out = align_sections({(0,): a, (1,): b}, (2,), Ts)
+    row_pair = int(np.argmin(np.abs(out[1, :, 4] - pair[1])))
+    np.testing.assert_allclose(out[1, row_pair, 3:], pair, atol=1e-12)
+    np.testing.assert_allclose(np.sort(np.roots(out[0, row_pair, 3:]).real), [0.6, 0.985], atol=1e-12)
+    np.testing.assert_allclose(np.sort(np.roots(out[0, 1 - row_pair, 3:]).real), [0.2, 0.5], atol=1e-12)

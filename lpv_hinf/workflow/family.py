@@ -214,9 +214,12 @@ def _options_dict(options: Any) -> dict[str, Any]:
 
 def family_options(grid: GridFile) -> Any:
     """Design options of a schedule: the grid's choices, and a simplification that
-    keeps the same structure at every point (no pole-zero cancellations, no
-    removal relative to the crossover: only roots above half the Nyquist
-    frequency go), so that neighbouring controllers have matching sections."""
+    keeps the same structure at every point, so that neighbouring controllers
+    have matching sections: no pole-zero cancellations (a pair that cancels at one
+    point and not at its neighbour is a jump between them), no removal relative to
+    the crossover, only poles above half the Nyquist frequency go; zeros stay
+    wherever they are (one that leaves for infinity reaches ``z = -1``
+    continuously)."""
     from ..synthesis.weights import SCHEDULE_CHOICES
     from .design import DesignOptions
 
@@ -231,6 +234,8 @@ def family_options(grid: GridFile) -> Any:
         far_factor=1e12,
         position_far_factor=1e12,
         cancel_tol=0.0,
+        position_slow_cancel_tol=0.0,
+        remove_far_zeros=False,
     )
 
 
@@ -337,6 +342,10 @@ def _row_roots(c: np.ndarray) -> list:
     return out + [None] * (2 - len(out))
 
 
+def _is_complex(r) -> bool:
+    return isinstance(r, complex) and abs(r.imag) > 1e-7 * max(1.0, abs(r))
+
+
 def _feature(r, Ts: float) -> np.ndarray:
     if r is _INF:
         return np.array([math.log(1000 * math.pi / Ts), 0.0, 2.0])
@@ -363,6 +372,68 @@ def _rebuild(groups: list[list]) -> np.ndarray | None:
     return np.array(rows)
 
 
+def _track_rows(
+    flat: dict[tuple[int, ...], list],
+    order: list[tuple[int, ...]],
+    neighbours: Callable[[tuple[int, ...]], list[tuple[int, ...]]],
+    Ts: float,
+) -> dict[tuple[int, ...], list[tuple[int, int]]]:
+    """Root tracks over the grid and one pairing of tracks into rows, the same at every point.
+
+    Every point's roots are put in "track" order by a minimum-cost assignment to
+    the roots of its already-tracked neighbours (continuous-equivalent log
+    frequency, angle and class), in ``order``.  Two tracks that are a conjugate
+    pair anywhere share a row (most frequent pairing first); tracks that are real
+    everywhere are paired with their neighbour in median frequency.  A complex
+    pair that splits into two real roots, which then drift apart, therefore stays
+    in one row across the whole grid, and every row's coefficients move
+    continuously from point to point.
+
+    Returns, per point, the list of rows as pairs of indices into ``flat[idx]``.
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    L = len(flat[order[0]])
+    feats = {idx: np.array([_feature(r, Ts) for r in flat[idx]]) for idx in flat}
+    perm: dict[tuple[int, ...], np.ndarray] = {order[0]: np.arange(L)}
+    for idx in order[1:]:
+        refs = [r for r in neighbours(idx) if r in perm] or [order[0]]
+        cost = np.zeros((L, L))
+        for r in refs:
+            F1 = feats[r][perm[r]]  # the neighbour's roots in track order
+            cost += np.linalg.norm(F1[:, None, :] - feats[idx][None, :, :], axis=2)
+        _, col = linear_sum_assignment(cost)
+        perm[idx] = col  # track k is root col[k] of this point
+
+    links: dict[tuple[int, int], int] = {}
+    for idx, pm in perm.items():
+        tr = [flat[idx][c] for c in pm]
+        free = [k for k in range(L) if _is_complex(tr[k])]
+        while free:
+            a = free.pop(0)
+            if not free:
+                break
+            b = min(free, key=lambda k: abs(tr[k] - np.conj(tr[a])))
+            free.remove(b)
+            key = (min(a, b), max(a, b))
+            links[key] = links.get(key, 0) + 1
+    pairs: list[tuple[int, int]] = []
+    paired: set[int] = set()
+    for (a, b), _count in sorted(links.items(), key=lambda kv: (-kv[1], kv[0])):
+        if a not in paired and b not in paired:
+            pairs.append((a, b))
+            paired |= {a, b}
+
+    def median_feature(k: int) -> tuple[float, float]:
+        f = np.array([feats[idx][pm[k]] for idx, pm in perm.items()])
+        return (float(np.median(f[:, 2])), float(np.median(f[:, 0])))
+
+    rest = sorted((k for k in range(L) if k not in paired), key=median_feature)
+    pairs += [(rest[i], rest[i + 1]) for i in range(0, len(rest) - 1, 2)]
+    pairs.sort(key=lambda ab: min(median_feature(ab[0]), median_feature(ab[1])))
+    return {idx: [(int(pm[a]), int(pm[b])) for a, b in pairs] for idx, pm in perm.items()}
+
+
 def align_sections(
     sos_by_index: dict[tuple[int, ...], np.ndarray],
     shape: tuple[int, ...],
@@ -374,12 +445,16 @@ def align_sections(
 
     Interpolating coefficients between neighbours only means something if each
     row holds "the same" roots at both points.  Every point's poles and zeros are
-    matched root by root (continuous-equivalent log frequency and angle, a delay
-    or missing root as its own class) to the rows of an already-aligned
-    neighbour, breadth-first from the point nearest the grid centre, and the rows
-    are rebuilt from the matched roots.  A complex pair that becomes two real
-    roots at the neighbour therefore stays in one row, where its coefficients
-    move continuously through the transition.  In the ``z^-1`` layout every row
+    tracked root by root over the grid (:func:`_track_rows`: continuous-equivalent
+    log frequency and angle, a delay or missing root as its own class,
+    breadth-first from the point nearest the grid centre, each point assigned
+    against all its already-tracked neighbours), the tracks are paired into rows
+    once for the whole grid (two tracks that are a conjugate pair anywhere share a
+    row) and every point's rows are rebuilt from its roots in that pairing.  A
+    complex pair that becomes two real roots somewhere therefore stays in one row
+    everywhere, where its coefficients move continuously through the transition
+    (a point where the pairing would split a conjugate pair falls back to a
+    row-by-row match against its neighbours).  In the ``z^-1`` layout every row
     is causal whatever its numerator, so numerators and denominators are matched
     independently.  Every row is then scaled to unit gain at ``ref_frequency``
     [rad/s] (the loops' typical crossover; default a tenth of Nyquist), so that
@@ -407,20 +482,19 @@ def align_sections(
         target[idx] = value(sos)
         roots[idx] = ([_row_roots(r[:3]) for r in sos], [_row_roots(r[3:]) for r in sos])
 
-    def is_complex(r) -> bool:
-        return isinstance(r, complex) and abs(r.imag) > 1e-7 * max(1.0, abs(r))
-
-    def match(ref: list[list], cur: list[list]) -> list[list] | None:
-        """Assign the roots of ``cur`` to the rows of ``ref``: conjugate pairs as one unit
-        to a whole row, then the single (real, zero or infinite) roots to the free slots."""
+    def match(refs: list[list[list]], cur: list[list]) -> list[list] | None:
+        """Assign the roots of ``cur`` to the rows of the aligned neighbours ``refs``:
+        conjugate pairs as one unit to a whole row, then the single (real, zero or
+        infinite) roots to the free slots; the cost sums over all neighbours, so a
+        point agrees with every aligned neighbour, not only with the one it was reached from."""
         items = [r for g in cur for r in g]
         pairs, singles, used = [], [], set()
         for i, r in enumerate(items):
             if i in used:
                 continue
-            if is_complex(r):
+            if _is_complex(r):
                 j = min(
-                    (k for k in range(len(items)) if k not in used and k != i and is_complex(items[k])),
+                    (k for k in range(len(items)) if k not in used and k != i and _is_complex(items[k])),
                     key=lambda k: abs(items[k] - np.conj(r)),
                 )
                 used |= {i, j}
@@ -428,49 +502,71 @@ def align_sections(
             else:
                 used.add(i)
                 singles.append(r)
-        rowf = [np.array(sorted((_feature(x, Ts) for x in g), key=lambda f: tuple(f))) for g in ref]
-        groups: list[list] = [[] for _ in ref]
+        nrow = len(refs[0])
+
+        def row_features(g: list) -> np.ndarray:
+            return np.array(sorted((_feature(x, Ts) for x in g), key=lambda f: tuple(f)))
+
+        rowf = [[row_features(g) for g in ref] for ref in refs]
+        groups: list[list] = [[] for _ in range(nrow)]
         if pairs:
-            pf = [np.array(sorted((_feature(x, Ts) for x in pr), key=lambda f: tuple(f))) for pr in pairs]
-            cost = np.array([[np.linalg.norm(a - b) for b in rowf] for a in pf])
+            pf = [row_features(list(pr)) for pr in pairs]
+            cost = np.array(
+                [[sum(np.linalg.norm(a - rf[k]) for rf in rowf) for k in range(nrow)] for a in pf]
+            )
             ri, ci = linear_sum_assignment(cost)
             for i, k in zip(ri, ci):
                 groups[k] = list(pairs[i])
-        slots = [(k, j) for k, g in enumerate(ref) for j in range(2) if not groups[k]]
+        slots = [(k, j) for k in range(nrow) for j in range(2) if not groups[k]]
         if len(slots) != len(singles):
             return None
         if singles:
-            F1 = np.array([_feature(ref[k][j], Ts) for k, j in slots])
             F2 = np.array([_feature(r, Ts) for r in singles])
-            _, col = linear_sum_assignment(np.linalg.norm(F1[:, None, :] - F2[None, :, :], axis=2))
+            cost = np.zeros((len(slots), len(singles)))
+            for ref in refs:
+                F1 = np.array([_feature(ref[k][j], Ts) for k, j in slots])
+                cost += np.linalg.norm(F1[:, None, :] - F2[None, :, :], axis=2)
+            _, col = linear_sum_assignment(cost)
             for (k, _j), c in zip(slots, col):
                 groups[k].append(singles[c])
         return groups if _rebuild(groups) is not None else None
 
     centre = tuple((k - 1) / 2 for k in shape)
     start = min(roots, key=lambda i: (sum((a - b) ** 2 for a, b in zip(i, centre)), i))
-    done = {start}
-    queue = deque([start])
 
-    def align(ref: tuple[int, ...], idx: tuple[int, ...]) -> None:
-        zn = match(roots[ref][0], roots[idx][0])
-        pn = match(roots[ref][1], roots[idx][1])
-        roots[idx] = (zn or roots[idx][0], pn or roots[idx][1])
-
-    while queue:
-        cur = queue.popleft()
+    def neighbours(idx: tuple[int, ...]) -> list[tuple[int, ...]]:
+        out = []
         for d in range(len(shape)):
             for step in (-1, 1):
-                nb = list(cur)
+                nb = list(idx)
                 nb[d] += step
-                nb = tuple(nb)
-                if nb in roots and nb not in done:
-                    align(cur, nb)
-                    done.add(nb)
-                    queue.append(nb)
-    for idx in roots:  # points not connected to the start through ok neighbours
-        if idx not in done:
-            align(start, idx)
+                if tuple(nb) in roots:
+                    out.append(tuple(nb))
+        return out
+
+    # breadth-first order from the grid centre; points cut off from it come last
+    order, seen, queue = [start], {start}, deque([start])
+    while queue:
+        for nb in neighbours(queue.popleft()):
+            if nb not in seen:
+                seen.add(nb)
+                order.append(nb)
+                queue.append(nb)
+    order += sorted(i for i in roots if i not in seen)
+
+    for part in (0, 1):  # numerators, then denominators
+        flat = {idx: [r for g in roots[idx][part] for r in g] for idx in roots}
+        rows = _track_rows(flat, order, neighbours, Ts)
+        grouped: dict[tuple[int, ...], list[list]] = {}
+        for idx in order:
+            g = [[flat[idx][a], flat[idx][b]] for a, b in rows[idx]]
+            if _rebuild(g) is None:  # a pair split across rows here: match it to its neighbours
+                refs = [grouped[r] for r in neighbours(idx) if r in grouped]
+                g = match(refs, roots[idx][part]) if refs else None
+                g = g or roots[idx][part]
+            grouped[idx] = g
+        for idx, g in grouped.items():
+            roots[idx] = (g, roots[idx][1]) if part == 0 else (roots[idx][0], g)
     out = np.full(tuple(shape) + (n, 6), np.nan)
     for idx, (zg, pg) in roots.items():
         s = np.hstack([_rebuild(zg), _rebuild(pg)])
