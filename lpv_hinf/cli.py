@@ -48,6 +48,13 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--resume", action="store_true", help="reuse finished points from the checkpoint")
     s.add_argument("--allow-failures", action="store_true", help="exit 0 even if some points failed")
     s.add_argument("--solver", choices=["CLARABEL", "SCS", "CVXOPT"], default=None)
+    s.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        default=None,
+        help="run the points on a dask.distributed cluster (scheduler address, e.g. tcp://host:8786, "
+        "or 'local' for a LocalCluster of --workers processes); needs lpv_hinf[dask]",
+    )
 
     v = sub.add_parser("verify", help="verify a schedule table read back from disk")
     v.add_argument("table", type=Path)
@@ -84,17 +91,32 @@ def _design(args: argparse.Namespace) -> int:
 
 
 def _schedule(args: argparse.Namespace) -> int:
+    from contextlib import nullcontext
+
     from .workflow.family import run_schedule
 
-    return run_schedule(
-        args.grid,
-        args.output,
-        workers=args.workers,
-        method=args.method,
-        resume=args.resume,
-        allow_failures=args.allow_failures,
-        solver=args.solver,
-    )
+    if args.dask is not None and args.method != "gridded":
+        raise LpvHinfError(
+            "--dask runs the grid points of a gridded schedule; drop it for --method polytopic"
+        )
+    if args.dask is None:
+        ctx = nullcontext(None)
+    else:
+        from .workflow.executors import make_executor
+
+        address = None if args.dask == "local" else args.dask
+        ctx = make_executor("dask", workers=args.workers, address=address)
+    with ctx as executor:
+        return run_schedule(
+            args.grid,
+            args.output,
+            workers=args.workers,
+            method=args.method,
+            resume=args.resume,
+            allow_failures=args.allow_failures,
+            solver=args.solver,
+            executor=executor,
+        )
 
 
 def _verify(args: argparse.Namespace) -> int:

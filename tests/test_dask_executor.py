@@ -67,3 +67,14 @@ def test_missing_dask_asks_for_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
     with pytest.raises(LpvHinfError, match=r"install lpv_hinf\[dask\]"):
         make_executor("dask")
+
+
+def test_unreachable_scheduler_is_a_clear_error_in_the_cli(tmp_path, capsys):
+    pytest.importorskip("distributed", reason="dask.distributed not installed (lpv_hinf[dask])")
+    from lpv_hinf.cli import main
+
+    grid = REPO / "grids" / "paper_axis.toml"
+    code = main(["schedule", str(grid), "-o", str(tmp_path / "t.h5"), "--dask", "tcp://127.0.0.1:1"])
+    assert code == 2
+    assert "cannot connect to the dask scheduler" in capsys.readouterr().err
+    assert not (tmp_path / "t.h5").exists()

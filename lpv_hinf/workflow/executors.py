@@ -142,7 +142,11 @@ def make_executor(kind: str = "process", workers: int = 2, address: str | None =
             "the dask executor needs dask.distributed: install lpv_hinf[dask] (pip install 'lpv_hinf[dask]')"
         ) from None
     if address is not None:
-        return DaskExecutor(distributed.Client(address))
+        try:
+            client = distributed.Client(address, timeout="30s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise LpvHinfError(f"cannot connect to the dask scheduler at {address!r}: {exc}") from None
+        return DaskExecutor(client)
     cluster = distributed.LocalCluster(
         n_workers=workers,
         threads_per_worker=1,
