@@ -1124,7 +1124,16 @@ PROTOTYPES: dict[str, tuple[str, list[tuple[Any, str, Any]]]] = {
         "and margins from python-control's per-frequency TB05AD calls instead of lpv_hinf.frequency",
         [(reduce_mod, "freqresp", freqresp_per_frequency), (metrics_mod, "freqresp", freqresp_per_frequency)],
     ),
+    "before: Clarabel QDLDL": (
+        "the code before the change (BEFORE): lmi_gamma with Clarabel's default QDLDL factorization "
+        "instead of faer on one thread",
+        [(lmi_mod, "_GAMMA_OPTIONS", {})],
+    ),
 }
+PROTOTYPES["before: both"] = (
+    "the code before both changes (BEFORE)",
+    PROTOTYPES["before: per-frequency response"][1] + PROTOTYPES["before: Clarabel QDLDL"][1],
+)
 
 
 def _rel_changes(a: PointResult, b: PointResult) -> dict[str, Any]:

@@ -53,13 +53,50 @@ __all__ = ["HinfLmiResult", "hinfsyn_lmi", "lmi_gamma", "SOLVERS"]
 #: Conic solvers accepted by :func:`hinfsyn_lmi` (cvxpy names).
 SOLVERS: tuple[str, ...] = ("CLARABEL", "SCS", "CVXOPT")
 
+
+def _clarabel_gamma_options() -> dict[str, Any]:
+    """Clarabel's faer sparse LDL on one thread, when this Clarabel build has it.
+
+    Used by :func:`lmi_gamma` only (the optimum of a schedule point): on the axis
+    LMIs it gives the same optimum as the default QDLDL factorization in less
+    solver time (docs/benchmarks.md, section 4).  Controller reconstruction keeps
+    QDLDL: with faer the reconstructed controller of the Skogestad-Postlethwaite
+    example failed the closed-loop check.  A build without faer keeps the default.
+    """
+    try:
+        import clarabel
+        import scipy.sparse as sp
+
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        settings.direct_solve_method = "faer"
+        settings.max_threads = 1
+        A = sp.csc_matrix(np.array([[1.0]]))
+        solver = clarabel.DefaultSolver(
+            sp.csc_matrix((1, 1)),
+            np.array([1.0]),
+            A,
+            np.array([1.0]),
+            [clarabel.NonnegativeConeT(1)],
+            settings,
+        )
+        solver.solve()
+    except Exception:  # noqa: BLE001 - any failure of the probe: keep Clarabel's defaults
+        return {}
+    return {"direct_solve_method": "faer", "max_threads": 1}
+
+
 # Settings that make each solver deliver a usable solution on these
-# ill-conditioned problems (measured on the paper axis; see docs/solvers.md).
+# ill-conditioned problems (measured on the paper axis; see docs/benchmarks.md).
 _DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
     "CLARABEL": {},
     "SCS": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 20_000},
     "CVXOPT": {"kktsolver": "robust", "abstol": 1e-7, "reltol": 1e-6, "feastol": 5e-5, "max_iters": 100},
 }
+
+
+#: Extra Clarabel settings of :func:`lmi_gamma` (empty when the faer backend is missing).
+_GAMMA_OPTIONS: dict[str, Any] = _clarabel_gamma_options()
 
 
 @dataclass
@@ -582,6 +619,8 @@ def lmi_gamma(
     Returns ``(gamma_opt, timings)``; raises like :func:`hinfsyn_lmi`.
     """
     P, Mfull, solver, options = _prepare(P, nmeas, ncon, solver, solver_options)
+    if solver == "CLARABEL" and not solver_options:
+        options.update(_GAMMA_OPTIONS)
     timings = {"build": 0.0, "solve": 0.0, "reconstruct": 0.0}
     M0 = {k: v for k, v in Mfull.items() if k != "D22"}
     Ms, sc = scale_plant(M0)
