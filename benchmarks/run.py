@@ -390,18 +390,14 @@ def axis_cases(
             failures.append({"case": f"{label}{list(idx)} {loop}", "where": where, "reason": why})
             log(f"  {label}{list(idx)}: the {loop} design failed before its plant was built: {why}")
         for loop, gp in zip(("velocity", "position"), gps):
-            out.append(
-                Case(
-                    name=f"{label}{list(idx)} {loop}",
-                    source=f"{grid.name} grid point {list(idx)} ({where}), {grid.weights} weights",
-                    P=minimal_plant(gp.sys),
-                    nmeas=gp.ny,
-                    ncon=gp.nu,
-                    gp=gp,
-                    loop=loop,
-                )
-            )
+            src = f"{grid.name} grid point {list(idx)} ({where}), {grid.weights} weights"
+            out.append(_case(f"{label}{list(idx)} {loop}", src, gp, loop))
     return out
+
+
+def _case(name: str, source: str, gp: GeneralizedPlant, loop: str) -> Case:
+    """A benchmark case from a generalized plant as the workflow hands it to ``synthesize``."""
+    return Case(name=name, source=source, P=minimal_plant(gp.sys), nmeas=gp.ny, ncon=gp.nu, gp=gp, loop=loop)
 
 
 def order_cases(axis: AxisParameters, label0: str, failures: list[dict[str, Any]]) -> list[Case]:
@@ -415,17 +411,8 @@ def order_cases(axis: AxisParameters, label0: str, failures: list[dict[str, Any]
         if not gps:
             failures.append({"case": f"{label0} velocity, {label}", "reason": why})
             continue
-        gv = gps[0]
         out.append(
-            Case(
-                name=f"{label0} velocity, {label}",
-                source=f"{label0}, {label} (plant-order sweep)",
-                P=minimal_plant(gv.sys),
-                nmeas=gv.ny,
-                ncon=gv.nu,
-                gp=gv,
-                loop="velocity",
-            )
+            _case(f"{label0} velocity, {label}", f"{label0}, {label} (plant-order sweep)", gps[0], "velocity")
         )
     return out
 
