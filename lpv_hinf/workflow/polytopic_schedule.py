@@ -46,6 +46,7 @@ linear parameter-varying systems: a design example", Automatica 31(9) (1995)
 from __future__ import annotations
 
 import concurrent.futures as cf
+import dataclasses
 import json
 import math
 import sys
@@ -69,6 +70,7 @@ from ..synthesis.polytopic import (
     ParameterBox,
     PolytopicResult,
     PolytopicWeights,
+    axis_lpv,
     frozen_point_check,
     polytopic_hinf,
     polytopic_plant,
@@ -565,21 +567,8 @@ def build_polytopic_table(design: PolytopicDesign, *, workers: int = 2, progress
         "refined_all_stable_position": bool(stab_pf.all()),
         "refined_all_stable_true_continuous": bool(stab_cf.all()),
     }
-    table = ScheduleTable.polytopic(
-        sample_time=Ts,
-        parameter_names=tuple(names),
-        axes=axes,
-        plant=plant,
-        velocity_ss=vss,
-        position_ss=pss,
-        vertex_coordinates=vc,
-        status=status,
-        status_reason=reason.astype(str),
-        point_data=point_data,
-        verification=verification,
-        verification_attrs=attrs,
-        provenance=provenance,
-    )
+    # the checked table: the same content with the verification results filled in
+    table = dataclasses.replace(table0, verification=dict(verification), verification_attrs=dict(attrs))
     return table, summary
 
 
@@ -718,15 +707,14 @@ def simulate_moving(
     from ..implement.scheduler import LoopRunner
 
     ax = axis_fixed
-    Jm, Kr, b, Bm, Bl, Kt = (
-        ax.motor_inertia,
-        ax.gear_ratio,
-        ax.damping,
-        ax.motor_friction,
-        ax.link_friction,
-        ax.torque_constant,
-    )
+    Kr = ax.gear_ratio
     K = float(ax.stiffness if stiffness is None else stiffness)
+    # the momentum form of axis_lpv, affine in (1/Jl, K, K/Jl): with K fixed,
+    # A(t) = A_K + A_J / Jl(t) and B constant
+    lpv = axis_lpv(ax)
+    A_K = lpv.A[0] + K * lpv.A[2]
+    A_J = lpv.A[1] + K * lpv.A[3]
+    B = lpv.B[0][:, 0]
     Ts = float(schedule.sample_time)
     run = LoopRunner(schedule, "velocity", limit=limit)
     names = schedule.parameter_names
@@ -737,11 +725,7 @@ def simulate_moving(
     bounded = True
 
     def rhs(tt: float, xx: np.ndarray, cur: float) -> np.ndarray:
-        jl = link_inertia(tt)
-        wm, pl, dl = xx
-        wl = pl / jl
-        tau = K * dl + b * (wm / Kr - wl)
-        return np.array([(-Bm * wm - tau / Kr + Kt * cur) / Jm, tau - Bl * wl, wm / Kr - wl])
+        return (A_K + A_J / link_inertia(tt)) @ xx + B * cur
 
     for k in range(n):
         tk = t[k]
