@@ -1114,7 +1114,7 @@ PROTOTYPES: dict[str, tuple[str, list[tuple[Any, str, Any]]]] = {
     "before: Clarabel QDLDL": (
         "the code before the change (BEFORE): lmi_gamma with Clarabel's default QDLDL factorization "
         "instead of faer on one thread",
-        [(lmi_mod, "_GAMMA_OPTIONS", {})],
+        [(lmi_mod, "_clarabel_gamma_options", lambda: {})],
     ),
 }
 PROTOTYPES["before: both"] = (

@@ -31,6 +31,7 @@ control", Int. J. Robust Nonlinear Control 4 (1994) 421-448.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 import warnings
@@ -54,6 +55,7 @@ __all__ = ["HinfLmiResult", "hinfsyn_lmi", "lmi_gamma", "SOLVERS"]
 SOLVERS: tuple[str, ...] = ("CLARABEL", "SCS", "CVXOPT")
 
 
+@functools.lru_cache(maxsize=1)
 def _clarabel_gamma_options() -> dict[str, Any]:
     """Clarabel's faer sparse LDL on one thread, when this Clarabel build has it.
 
@@ -62,6 +64,7 @@ def _clarabel_gamma_options() -> dict[str, Any]:
     solver time (docs/benchmarks.md, section 4).  Controller reconstruction keeps
     QDLDL: with faer the reconstructed controller of the Skogestad-Postlethwaite
     example failed the closed-loop check.  A build without faer keeps the default.
+    The probe (a one-variable solve) runs once, on the first call, not at import.
     """
     try:
         import clarabel
@@ -93,10 +96,6 @@ _DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
     "SCS": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 20_000},
     "CVXOPT": {"kktsolver": "robust", "abstol": 1e-7, "reltol": 1e-6, "feastol": 5e-5, "max_iters": 100},
 }
-
-
-#: Extra Clarabel settings of :func:`lmi_gamma` (empty when the faer backend is missing).
-_GAMMA_OPTIONS: dict[str, Any] = _clarabel_gamma_options()
 
 
 @dataclass
@@ -620,7 +619,7 @@ def lmi_gamma(
     """
     P, Mfull, solver, options = _prepare(P, nmeas, ncon, solver, solver_options)
     if solver == "CLARABEL" and not solver_options:
-        options.update(_GAMMA_OPTIONS)
+        options.update(_clarabel_gamma_options())  # probed once, on first use
     timings = {"build": 0.0, "solve": 0.0, "reconstruct": 0.0}
     M0 = {k: v for k, v in Mfull.items() if k != "D22"}
     Ms, sc = scale_plant(M0)
