@@ -239,7 +239,14 @@ def _weights(
 
 
 def _synthesize_loop(
-    name: str, G: control.LTI, W: WeightSet, options: DesignOptions, *, integrator: bool, far_factor: float
+    name: str,
+    G: control.LTI,
+    W: WeightSet,
+    options: DesignOptions,
+    *,
+    integrator: bool,
+    far_factor: float,
+    slow_cancel_tol: float = 0.0,
 ) -> LoopDesign:
     """Synthesis -> simplification -> Tustin prewarped at crossover -> sections, for one loop."""
     syn = synthesize(
@@ -260,7 +267,7 @@ def _synthesize_loop(
         crossover=crossover_frequency(L_of(K)),
         far_factor=far_factor,
         cancel_tol=options.cancel_tol,
-        slow_cancel_tol=options.position_slow_cancel_tol if name == "position" else 0.0,
+        slow_cancel_tol=slow_cancel_tol,
         integrator=integrator,
         max_frequency=0.5 * nyq,
         remove_far_zeros=options.remove_far_zeros,
@@ -347,7 +354,15 @@ def design_position(
     Gp = control.series(Tr, control.ss(control.tf([1.0], [1.0, shift])))
     zeros = Tr.zeros()
     W = _weights(options.weights, Gp, specs, options.position_zero_preserving, options.standard, zeros)
-    d = _synthesize_loop("position", Gp, W, options, integrator=False, far_factor=options.position_far_factor)
+    d = _synthesize_loop(
+        "position",
+        Gp,
+        W,
+        options,
+        integrator=False,
+        far_factor=options.position_far_factor,
+        slow_cancel_tol=options.position_slow_cancel_tol,
+    )
     Kc, Kd, syn = d.continuous, d.discrete, d.synthesis
     Ts = options.sample_time
     d.metrics["continuous"] = position_metrics(axis, velocity.continuous, Kc)
