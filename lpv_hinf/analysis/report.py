@@ -35,7 +35,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..errors import LpvHinfError  # noqa: E402
-from .metrics import _sens, freqresp, simulate  # noqa: E402
+from ..frequency import freqresp  # noqa: E402
+from .metrics import _sens, simulate  # noqa: E402
 from .verify import VerifyResult, loops_at  # noqa: E402
 
 __all__ = [

@@ -54,12 +54,13 @@ import scipy.linalg as sla
 import tomllib
 
 from ..errors import LpvHinfError
+from ..frequency import freqresp
 from ..implement.discrete import discretize, sos_ss
 from ..implement.scheduler import CascadeRunner, Schedule, ScheduledController
 from ..implement.table import ScheduleTable, grid_shape, read_table
 from ..model.axis import PHYSICAL_NAMES, AxisParameters, anti_resonance, axis_ss
 from .loops import position_loop, velocity_loop
-from .metrics import LoopMetrics, disk_margin, freqresp
+from .metrics import LoopMetrics, disk_margin
 from .norms import hinf_norm, spectral_abscissa
 
 __all__ = [

@@ -424,13 +424,12 @@ def _track_rows(
             pairs.append((a, b))
             paired |= {a, b}
 
-    def median_feature(k: int) -> tuple[float, float]:
-        f = np.array([feats[idx][pm[k]] for idx, pm in perm.items()])
-        return (float(np.median(f[:, 2])), float(np.median(f[:, 0])))
-
-    rest = sorted((k for k in range(L) if k not in paired), key=median_feature)
+    # each track's (class, log frequency), medians over the grid
+    track_f = np.array([[feats[idx][pm[k]] for k in range(L)] for idx, pm in perm.items()])
+    med = [(float(np.median(track_f[:, k, 2])), float(np.median(track_f[:, k, 0]))) for k in range(L)]
+    rest = sorted((k for k in range(L) if k not in paired), key=lambda k: med[k])
     pairs += [(rest[i], rest[i + 1]) for i in range(0, len(rest) - 1, 2)]
-    pairs.sort(key=lambda ab: min(median_feature(ab[0]), median_feature(ab[1])))
+    pairs.sort(key=lambda ab: min(med[ab[0]], med[ab[1]]))
     return {idx: [(int(pm[a]), int(pm[b])) for a, b in pairs] for idx, pm in perm.items()}
 
 
