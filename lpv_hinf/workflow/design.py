@@ -28,6 +28,7 @@ from ..analysis.baseline import (
     tune_robust_pi,
     tune_setpoint_weight,
 )
+from ..analysis.loops import timebase
 from ..analysis.metrics import LoopMetrics, position_metrics, velocity_metrics
 from ..errors import SpecError, SynthesisError
 from ..implement.discrete import DEFAULT_SAMPLE_TIME, discretize, sos_ss
@@ -112,6 +113,17 @@ class LoopDesign:
     sos: np.ndarray
     crossover: float
     metrics: dict[str, LoopMetrics] = field(default_factory=dict)
+    #: reference prefilter F (continuous, stable, F(0) = 1); None means F = 1
+    prefilter: control.LTI | None = None
+    #: F discretized at the sample time as second-order sections (DC gain exactly 1)
+    prefilter_sos: np.ndarray | None = None
+
+    @property
+    def prefilter_discrete(self) -> control.StateSpace | None:
+        """The discrete prefilter as a state-space system (None when F = 1)."""
+        if self.prefilter_sos is None:
+            return None
+        return sos_ss(self.prefilter_sos, timebase(self.discrete))
 
 
 @dataclass
@@ -169,6 +181,11 @@ def _loop_json(d: LoopDesign) -> dict[str, Any]:
         "controller_kind": d.synthesis.controller_kind,
         "crossover_rad_s": d.crossover,
         "metrics": {k: v.as_dict() for k, v in d.metrics.items()},
+        **(
+            {"prefilter": {"continuous": zpk_dict(d.prefilter), "sos": d.prefilter_sos.tolist()}}
+            if d.prefilter is not None and d.prefilter_sos is not None
+            else {}
+        ),
         "weights": _jsonable(d.weights.params),
         "simplification": d.simplification.summary() | _simplification_effect(d),
         "full_order": int(d.synthesis.controller.nstates),
