@@ -37,6 +37,13 @@ def _parser() -> argparse.ArgumentParser:
     src.add_argument("--example", choices=["paper", "stiff"], help="a shipped example axis")
     src.add_argument("--axis", type=Path, help="an axis file (TOML, docs/grid_files.md)")
     d.add_argument("--weights", choices=["zero-preserving", "standard"], default=None)
+    d.add_argument(
+        "--prefilter",
+        choices=["none", "model-matching"],
+        default="none",
+        help="reference prefilter of the velocity loop (two degrees of freedom): none (F = 1, default) "
+        "or model-matching (H-infinity model matching on the link, targets from the axis's reference PI)",
+    )
     d.add_argument("--out", type=Path, default=Path("out"), help="output directory (default: out)")
     d.add_argument("--solver", choices=["CLARABEL", "SCS", "CVXOPT"], default=None)
     d.add_argument("--sample-time", type=float, default=None, help="controller sample time [s]")
@@ -196,6 +203,7 @@ def _design(args: argparse.Namespace) -> int:
         sample_time=args.sample_time or af.sample_time,
         solver=args.solver or af.solver,
         baseline=not args.no_baseline,
+        prefilter=args.prefilter,
     )
     print(f"designing {af.name} ({opts.weights} weights, solver {opts.solver}) ...", flush=True)
     d = design_axis(af.axis, af.specs, options=opts)

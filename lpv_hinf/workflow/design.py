@@ -34,6 +34,7 @@ from ..errors import SpecError, SynthesisError
 from ..implement.discrete import DEFAULT_SAMPLE_TIME, discretize, sos_ss
 from ..model.axis import AxisParameters, axis_ss
 from ..synthesis.hinf import SynthesisResult, synthesize
+from ..synthesis.prefilter import MODEL_SETTLING_PRODUCT
 from ..synthesis.reduce import Simplification, crossover_frequency, simplify_controller, zpk
 from ..synthesis.specs import TimeSpecs, position_specs, specs_from_axis
 from ..synthesis.weights import (
@@ -43,6 +44,7 @@ from ..synthesis.weights import (
     standard_weights,
     zero_preserving_weights,
 )
+from .two_dof import reference_targets, tune_velocity_prefilter
 
 __all__ = [
     "WEIGHT_FAMILIES",
@@ -61,6 +63,7 @@ __all__ = [
 ]
 
 WEIGHT_FAMILIES = ("zero-preserving", "standard")
+PREFILTERS = ("none", "model-matching")
 ROBUSTNESS_INERTIA_FACTOR = 1.3  # the paper's +30 % link inertia test
 INTEGRATOR_SHIFT_RATIO = 1e-2  # synthesis model of the position loop: 1/s -> 1/(s + 1e-2/rise_time)
 
@@ -88,6 +91,9 @@ class DesignOptions:
     evaluate_robustness: bool = True
     baseline: bool = True
     cross_check: bool = True
+    #: reference prefilter of the velocity loop: "none" (F = 1) or "model-matching"
+    #: (H-infinity model matching on the link, lpv_hinf.workflow.two_dof)
+    prefilter: str = "none"
 
     def __post_init__(self) -> None:
         if self.weights not in WEIGHT_FAMILIES:
@@ -98,6 +104,8 @@ class DesignOptions:
             and self.sample_time > 0
         ):
             raise SpecError(f"sample_time must be a positive number of seconds, got {self.sample_time!r}")
+        if self.prefilter not in PREFILTERS:
+            raise SpecError(f"prefilter must be one of {', '.join(PREFILTERS)}, got {self.prefilter!r}")
 
 
 @dataclass
@@ -117,6 +125,8 @@ class LoopDesign:
     prefilter: control.LTI | None = None
     #: F discretized at the sample time as second-order sections (DC gain exactly 1)
     prefilter_sos: np.ndarray | None = None
+    #: how F was chosen (method, target, weights, measured figures), for design.json
+    prefilter_info: dict[str, Any] = field(default_factory=dict)
 
     @property
     def prefilter_discrete(self) -> control.StateSpace | None:
@@ -182,7 +192,13 @@ def _loop_json(d: LoopDesign) -> dict[str, Any]:
         "crossover_rad_s": d.crossover,
         "metrics": {k: v.as_dict() for k, v in d.metrics.items()},
         **(
-            {"prefilter": {"continuous": zpk_dict(d.prefilter), "sos": d.prefilter_sos.tolist()}}
+            {
+                "prefilter": {
+                    "continuous": zpk_dict(d.prefilter),
+                    "sos": d.prefilter_sos.tolist(),
+                    **_jsonable(d.prefilter_info),
+                }
+            }
             if d.prefilter is not None and d.prefilter_sos is not None
             else {}
         ),
@@ -284,14 +300,48 @@ def design_velocity(
     W = _weights(options.weights, G, specs, options.zero_preserving, options.standard)
     d = _synthesize_loop("velocity", G, W, options, integrator=True, far_factor=options.far_factor)
     Kc, Kd, syn = d.continuous, d.discrete, d.synthesis
-    nyq = math.pi / options.sample_time
-    d.metrics["continuous"] = velocity_metrics(axis, Kc, nyquist=nyq)
-    d.metrics["discrete"] = velocity_metrics(axis, Kd, Ts=options.sample_time)
+    Ts = options.sample_time
+    nyq = math.pi / Ts
+    F = Fd = None
+    if options.prefilter == "model-matching":
+        m0 = velocity_metrics(axis, Kc, nyquist=nyq)
+        if m0.stable:
+            choice = tune_velocity_prefilter(
+                axis, Kc, reference_targets(axis, specs, nyquist=nyq), nyquist=nyq, solver=options.solver
+            )
+            F = choice.result.prefilter
+            wm = MODEL_SETTLING_PRODUCT / choice.result.model_settling
+            d.prefilter = F
+            d.prefilter_sos = discretize(F, Ts, prewarp=min(wm, 0.9 * nyq))
+            Fd = d.prefilter_discrete
+            d.prefilter_info = {
+                "method": "model-matching",
+                "model_settling_1pct": choice.result.model_settling,
+                "current_weight": choice.current_weight,
+                "gamma": choice.result.gamma,
+                "riccati_gamma": choice.result.riccati_gamma,
+                "full_order": choice.result.full_order,
+                "order": int(F.nstates),
+                "targets": {
+                    "link_settling_1pct": choice.targets.link_settling_1pct,
+                    "peak_current": choice.targets.peak_current,
+                    "overshoot": choice.targets.overshoot,
+                },
+                "peak_current": choice.peak_current,
+                "meets_targets": choice.meets_targets,
+                "candidates": choice.candidates,
+            }
+    if F is not None:
+        # the feedback alone (F = 1): damping, robustness and noise are its figures, and the
+        # robust-PI yardstick is held to them (the prefilter's own poles are outside the loop)
+        d.metrics["feedback"] = m0
+    d.metrics["continuous"] = velocity_metrics(axis, Kc, prefilter=F, nyquist=nyq)
+    d.metrics["discrete"] = velocity_metrics(axis, Kd, Ts=Ts, prefilter=Fd)
     if options.evaluate_robustness:
-        d.metrics["full_order"] = velocity_metrics(axis, syn.controller, nyquist=nyq)
+        d.metrics["full_order"] = velocity_metrics(axis, syn.controller, prefilter=F, nyquist=nyq)
         ax30 = axis.with_(link_inertia=axis.link_inertia * ROBUSTNESS_INERTIA_FACTOR)
-        d.metrics["continuous_plus30"] = velocity_metrics(ax30, Kc, nyquist=nyq)
-        d.metrics["discrete_plus30"] = velocity_metrics(ax30, Kd, Ts=options.sample_time)
+        d.metrics["continuous_plus30"] = velocity_metrics(ax30, Kc, prefilter=F, nyquist=nyq)
+        d.metrics["discrete_plus30"] = velocity_metrics(ax30, Kd, Ts=Ts, prefilter=Fd)
     return d
 
 
@@ -316,7 +366,9 @@ def position_plant_tf(
     return control.tf(num, np.polymul(den, [1.0, float(integrator_shift)]))
 
 
-def reduced_velocity_loop(axis: AxisParameters, Cv: control.LTI, *, order: int = 8) -> control.StateSpace:
+def reduced_velocity_loop(
+    axis: AxisParameters, Cv: control.LTI, *, order: int = 8, prefilter: control.LTI | None = None
+) -> control.StateSpace:
     """The closed velocity loop ``omega_m / omega_ref`` reduced by balanced truncation.
 
     The position loop is designed on this model: the closed velocity loop has slow,
@@ -348,7 +400,9 @@ def design_position(
 ) -> LoopDesign:
     """Position loop around the closed (continuous, simplified) velocity loop (paper eq. 23)."""
     shift = INTEGRATOR_SHIFT_RATIO / specs.rise_time
-    Tr = reduced_velocity_loop(axis, velocity.continuous, order=options.position_model_order)
+    Tr = reduced_velocity_loop(
+        axis, velocity.continuous, order=options.position_model_order, prefilter=velocity.prefilter
+    )
     Gp = control.series(Tr, control.ss(control.tf([1.0], [1.0, shift])))
     zeros = Tr.zeros()
     W = _weights(options.weights, Gp, specs, options.position_zero_preserving, options.standard, zeros)
@@ -364,14 +418,23 @@ def design_position(
     Kc, Kd, syn = d.continuous, d.discrete, d.synthesis
     Ts = options.sample_time
     nyq = math.pi / Ts
-    d.metrics["continuous"] = position_metrics(axis, velocity.continuous, Kc, nyquist=nyq)
+    Fv, Fvd = velocity.prefilter, velocity.prefilter_discrete
+    d.metrics["continuous"] = position_metrics(
+        axis, velocity.continuous, Kc, nyquist=nyq, velocity_prefilter=Fv
+    )
     if options.evaluate_robustness:
-        d.metrics["full_order"] = position_metrics(axis, velocity.continuous, syn.controller, nyquist=nyq)
-    d.metrics["discrete"] = position_metrics(axis, velocity.discrete, Kd, Ts=Ts)
+        d.metrics["full_order"] = position_metrics(
+            axis, velocity.continuous, syn.controller, nyquist=nyq, velocity_prefilter=Fv
+        )
+    d.metrics["discrete"] = position_metrics(axis, velocity.discrete, Kd, Ts=Ts, velocity_prefilter=Fvd)
     if options.evaluate_robustness:
         ax30 = axis.with_(link_inertia=axis.link_inertia * ROBUSTNESS_INERTIA_FACTOR)
-        d.metrics["continuous_plus30"] = position_metrics(ax30, velocity.continuous, Kc, nyquist=nyq)
-        d.metrics["discrete_plus30"] = position_metrics(ax30, velocity.discrete, Kd, Ts=Ts)
+        d.metrics["continuous_plus30"] = position_metrics(
+            ax30, velocity.continuous, Kc, nyquist=nyq, velocity_prefilter=Fv
+        )
+        d.metrics["discrete_plus30"] = position_metrics(
+            ax30, velocity.discrete, Kd, Ts=Ts, velocity_prefilter=Fvd
+        )
     return d
 
 
@@ -558,8 +621,9 @@ def design_axis(
     base = robust = None
     if options.baseline:
         base = baseline_design(axis, specs, pspecs, options.sample_time)
-        if vel.metrics["continuous"].stable:
-            robust = robust_baseline_design(axis, specs, vel.metrics["continuous"], options.sample_time)
+        fb = vel.metrics.get("feedback", vel.metrics["continuous"])
+        if fb.stable:
+            robust = robust_baseline_design(axis, specs, fb, options.sample_time)
     return AxisDesign(
         axis, specs, pspecs, options, vel, pos, base, elapsed=time.perf_counter() - t0, robust_baseline=robust
     )

@@ -1,0 +1,216 @@
+"""Reference prefilters by H-infinity model matching (the second degree of freedom).
+
+With the feedback controller ``C`` fixed, the reference enters the loop
+through a stable prefilter ``F`` (``u = C (F r - y)``), so ``F`` changes the
+reference response and nothing else: not the damping, the robustness, the
+noise gain or the load rejection.  ``F`` is chosen so that the **link**
+follows a target model ``M`` (the motor-side response is secondary: a motor
+that tracks crisply can still excite the link's anti-resonance), while the
+current it asks for stays bounded:
+
+    minimize  || [ w_l (M - T_l F) ;  w_m (M - T_m F) ;  rho U F ;  delta F ] ||_inf
+
+over stable ``F``, with ``T_l``, ``T_m`` the closed loop's reference-to-link
+and reference-to-motor responses and ``U`` its reference-to-current response.
+This is a standard H-infinity problem whose "measurement" is the reference
+itself (``y = r``) and whose "control" is the prefilter's output; internal
+stability of its closed loop is stability of ``F``.  It is solved by the same
+LMI route as every other synthesis here (:func:`lpv_hinf.synthesis.hinf.synthesize`,
+Riccati cross-check), then reduced by balanced truncation (``F`` is stable)
+and scaled to ``F(0) = 1`` exactly.
+
+The target is a critically damped pair, ``M = w^2 / (s + w)^2``, whose 1 %
+settling time is ``MODEL_SETTLING_PRODUCT / w``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from ..errors import SynthesisError
+from .genplant import GeneralizedPlant
+from .hinf import synthesize
+
+__all__ = [
+    "MODEL_SETTLING_PRODUCT",
+    "PrefilterResult",
+    "target_model",
+    "model_matching_plant",
+    "model_matching_prefilter",
+]
+
+#: ``w t`` at which ``(1 + w t) exp(-w t) = 0.01``: the 1 % settling of a critically damped pair
+MODEL_SETTLING_PRODUCT = 6.6384
+
+
+@dataclass(frozen=True)
+class PrefilterResult:
+    """A synthesized prefilter.
+
+    Attributes
+    ----------
+    prefilter : control.StateSpace
+        ``F`` (continuous, stable, ``F(0) = 1``), reduced.
+    full_order : int
+        Order of the H-infinity solution before reduction.
+    gamma : float
+        Level of the model-matching problem achieved by the full-order ``F``.
+    riccati_gamma : float or None
+        Checked Riccati optimum of the same problem (cross-check).
+    model_settling : float
+        1 % settling time [s] of the target ``M``.
+    """
+
+    prefilter: control.StateSpace
+    full_order: int
+    gamma: float
+    riccati_gamma: float | None
+    model_settling: float
+
+
+def target_model(settling_time: float) -> control.StateSpace:
+    """Critically damped target ``w^2 / (s + w)^2`` settling (1 %) in ``settling_time`` seconds."""
+    if not (math.isfinite(settling_time) and settling_time > 0):
+        raise SynthesisError(
+            f"target settling time must be a positive number of seconds, got {settling_time!r}"
+        )
+    w = MODEL_SETTLING_PRODUCT / settling_time
+    return control.ss(control.tf([w * w], [1.0, 2.0 * w, w * w]))
+
+
+def model_matching_plant(
+    R: control.StateSpace,
+    M: control.StateSpace,
+    *,
+    link_weight: float = 1.0,
+    motor_weight: float = 0.3,
+    current_weight: float = 0.0,
+    effort_weight: float = 1e-3,
+    tail_emphasis: float = 1.0,
+) -> GeneralizedPlant:
+    """Generalized plant of the model-matching problem.
+
+    Parameters
+    ----------
+    R : StateSpace
+        Closed loop from the loop's reference (after the prefilter) to
+        ``[link, motor, current]`` (three outputs, one input, stable).
+    M : StateSpace
+        Target model (SISO, stable, ``M(0) = 1``).
+    link_weight, motor_weight, current_weight, effort_weight : float
+        ``w_l``, ``w_m``, ``rho`` and ``delta`` of the criterion (``delta > 0``
+        keeps ``D12`` of full rank).
+    tail_emphasis : float
+        ``k >= 1``: the link error is weighted by ``(s + w)/(s + w/k)`` (gain
+        ``k`` at low frequency, 1 above the target's bandwidth ``w``), so a slow
+        residual of the link response -- the tail a 1 % band sees -- costs
+        ``k`` times more than a fast transient.
+
+    Returns
+    -------
+    GeneralizedPlant
+        Inputs ``[r, v]``, outputs ``[z_link, z_motor, z_current, z_effort, y = r]``.
+    """
+    R = control.ss(R)
+    M = control.ss(M)
+    if R.ninputs != 1 or R.noutputs != 3:
+        raise SynthesisError(
+            f"model matching needs the loop's r -> [link, motor, current], got {R.noutputs}x{R.ninputs}"
+        )
+    Ar, Br, Cr, Dr = (np.asarray(m, float) for m in (R.A, R.B, R.C, R.D))
+    Am, Bm, Cm, Dm = (np.asarray(m, float) for m in (M.A, M.B, M.C, M.D))
+    nr, nm = Ar.shape[0], Am.shape[0]
+    A = np.block([[Ar, np.zeros((nr, nm))], [np.zeros((nm, nr)), Am]])
+    B = np.block([[np.zeros((nr, 1)), Br], [Bm, np.zeros((nm, 1))]])
+    wl, wm, rho = float(link_weight), float(motor_weight), float(current_weight)
+    dm = float(Dm.reshape(()))
+    C = np.vstack(
+        [
+            np.hstack([-wl * Cr[0], wl * Cm[0]]),
+            np.hstack([-wm * Cr[1], wm * Cm[0]]),
+            np.hstack([rho * Cr[2], np.zeros(nm)]),
+            np.zeros(nr + nm),
+            np.zeros(nr + nm),
+        ]
+    )
+    D = np.array(
+        [
+            [wl * dm, -wl * Dr[0, 0]],
+            [wm * dm, -wm * Dr[1, 0]],
+            [0.0, rho * Dr[2, 0]],
+            [0.0, float(effort_weight)],
+            [1.0, 0.0],
+        ]
+    )
+    P = control.ss(A, B, C, D)
+    if tail_emphasis > 1.0:
+        w = float(np.max(np.abs(np.linalg.eigvals(Am)))) if nm else 1.0
+        We = control.ss(control.tf([1.0, w], [1.0, w / float(tail_emphasis)]))
+        P = control.series(P, control.append(We, *([control.ss([], [], [], [[1.0]])] * 4)))
+    return GeneralizedPlant(P, 1, 1, 4, 1, ("r",), ("link_error", "motor_error", "current", "effort"))
+
+
+def model_matching_prefilter(
+    R: control.StateSpace,
+    settling_time: float,
+    *,
+    link_weight: float = 1.0,
+    motor_weight: float = 0.3,
+    current_weight: float = 0.0,
+    effort_weight: float = 1e-3,
+    tail_emphasis: float = 30.0,
+    order: int = 6,
+    solver: str = "CLARABEL",
+    backoff: float = 0.01,
+) -> PrefilterResult:
+    """The prefilter that makes the link follow a critically damped target.
+
+    Parameters
+    ----------
+    R : StateSpace
+        Closed loop ``r -> [link, motor, current]`` with the feedback in place.
+    settling_time : float
+        1 % settling time [s] of the target model.
+    order : int
+        Largest order of the delivered ``F`` (balanced truncation of the
+        H-infinity solution; its Hankel singular values decay fast, since
+        ``F`` only needs to act up to the loop's bandwidth).
+    solver, backoff
+        As :func:`lpv_hinf.synthesis.hinf.synthesize`.
+
+    Raises
+    ------
+    SynthesisError
+        When the loop is unstable or no stable prefilter results.
+    """
+    R = control.ss(R)
+    if np.max(np.linalg.eigvals(np.asarray(R.A, float)).real, initial=-1.0) >= 0:
+        raise SynthesisError("the closed loop is not stable: no prefilter can be designed for it")
+    M = target_model(settling_time)
+    gp = model_matching_plant(
+        R,
+        M,
+        link_weight=link_weight,
+        motor_weight=motor_weight,
+        current_weight=current_weight,
+        effort_weight=effort_weight,
+        tail_emphasis=tail_emphasis,
+    )
+    syn = synthesize(gp, solver=solver, backoff=backoff)
+    F = control.ss(syn.controller)
+    full = int(F.nstates)
+    if full and np.max(np.linalg.eigvals(np.asarray(F.A, float)).real) >= 0:
+        raise SynthesisError("the model-matching solution is not a stable prefilter")
+    if full > order:
+        F = control.ss(control.balred(F, order, method="truncate"))
+    if F.nstates and np.max(np.linalg.eigvals(np.asarray(F.A, float)).real) >= 0:
+        raise SynthesisError("the reduced prefilter is not stable")
+    dc = float(np.real(control.dcgain(F)))
+    if not (math.isfinite(dc) and dc > 0):
+        raise SynthesisError(f"the prefilter's static gain is {dc:.3g}: cannot scale it to F(0) = 1")
+    F = control.ss(F.A, F.B, np.asarray(F.C) / dc, np.asarray(F.D) / dc)
+    return PrefilterResult(F, full, float(syn.gamma), syn.riccati_gamma, float(settling_time))

@@ -1,0 +1,157 @@
+"""The velocity loop's reference prefilter, chosen from the axis's own reference PI.
+
+The feedback controller is designed first and fixed; then the prefilter
+``F`` (:func:`lpv_hinf.synthesis.prefilter.model_matching_prefilter`) is
+synthesized for a sequence of link targets and current weights, and each
+candidate is judged by the real step responses of the loop it produces
+(link 1 % settling about the reference, link and motor overshoot, peak
+current), which the model-matching criterion does not see.  The targets are
+relative to the axis: the reference-tuned PI's link 1 % settling time and
+1.5 times its peak current per unit step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from ..analysis.baseline import pi_controller, tune_pi
+from ..analysis.loops import velocity_loop
+from ..analysis.metrics import LoopMetrics, response_horizon, step_response, time_grid, velocity_metrics
+from ..errors import SynthesisError
+from ..model.axis import AxisParameters
+from ..synthesis.prefilter import PrefilterResult, model_matching_prefilter
+from ..synthesis.specs import TimeSpecs
+
+__all__ = [
+    "ReferenceTargets",
+    "PrefilterChoice",
+    "peak_current",
+    "reference_targets",
+    "tune_velocity_prefilter",
+]
+
+#: peak current per unit reference step allowed, relative to the reference-tuned PI's
+CURRENT_RATIO = 1.5
+#: overshoot allowed on the link and on the motor
+OVERSHOOT = 0.05
+#: target settling times tried, relative to the PI's link 1 % settling
+SETTLING_FACTORS = (0.95, 0.85, 0.75)
+#: current weights tried (rho of the model-matching criterion), from light to heavy
+CURRENT_WEIGHTS = (0.1, 0.3, 1.0)
+
+
+@dataclass(frozen=True)
+class ReferenceTargets:
+    """What the prefiltered reference step must reach (velocity loop, nominal axis)."""
+
+    link_settling_1pct: float
+    peak_current: float
+    overshoot: float = OVERSHOOT
+
+
+@dataclass(frozen=True)
+class PrefilterChoice:
+    """The chosen prefilter, the measured step and the targets it was held to."""
+
+    result: PrefilterResult
+    current_weight: float
+    metrics: LoopMetrics
+    peak_current: float
+    targets: ReferenceTargets
+    meets_targets: bool
+    candidates: int
+
+
+def peak_current(axis: AxisParameters, Cv: control.LTI, prefilter: control.LTI | None = None) -> float:
+    """Largest |current| [A] in the response to a unit velocity-reference step [rad/s]."""
+    loop = velocity_loop(axis, Cv, prefilter=prefilter)
+    t = time_grid(loop.sys, response_horizon(loop.sys, 2.0))
+    y = step_response(loop.sys, 0, t)
+    return float(np.max(np.abs(y[loop.index("u")])))
+
+
+def reference_targets(
+    axis: AxisParameters, specs: TimeSpecs, *, nyquist: float | None = None
+) -> ReferenceTargets:
+    """Targets from the axis's reference-tuned PI (:func:`lpv_hinf.analysis.baseline.tune_pi`)."""
+    kp, ki, _ = tune_pi(axis, specs)
+    C = pi_controller(kp, ki)
+    m = velocity_metrics(axis, C, nyquist=nyquist)
+    if not (m.stable and m.link is not None and math.isfinite(m.link.settling_time_1pct)):
+        raise SynthesisError("the reference-tuned PI does not settle on this axis: no reference target")
+    return ReferenceTargets(m.link.settling_time_1pct, CURRENT_RATIO * peak_current(axis, C))
+
+
+def _loop_r(axis: AxisParameters, Cv: control.LTI) -> control.StateSpace:
+    loop = velocity_loop(axis, Cv)
+    s = loop.sys
+    idx = [loop.index("link_velocity"), loop.index("motor_velocity"), loop.index("u")]
+    return control.ss(s.A, s.B[:, :1], s.C[idx, :], s.D[idx, :1])
+
+
+def _miss(m: LoopMetrics, ipk: float, t: ReferenceTargets) -> float:
+    """Relative distance to the targets (0 when all are met)."""
+    if not m.stable or m.link is None or m.motor is None:
+        return math.inf
+    return max(
+        0.0,
+        (m.link.settling_time_1pct - t.link_settling_1pct) / t.link_settling_1pct,
+        (ipk - t.peak_current) / t.peak_current,
+        (m.link.overshoot - t.overshoot) / t.overshoot,
+        (m.motor.overshoot - t.overshoot) / t.overshoot,
+    )
+
+
+def tune_velocity_prefilter(
+    axis: AxisParameters,
+    Cv: control.LTI,
+    targets: ReferenceTargets,
+    *,
+    nyquist: float | None = None,
+    solver: str = "CLARABEL",
+    order: int = 8,
+) -> PrefilterChoice:
+    """The prefilter for the feedback ``Cv`` that meets ``targets`` fastest, or comes closest.
+
+    Tries the link targets ``SETTLING_FACTORS x targets.link_settling_1pct``
+    from slow to fast, and for each the current weights ``CURRENT_WEIGHTS``
+    from light to heavy until the peak current is within its target; keeps
+    the fastest candidate meeting every target (else the one missing them by
+    the least, relatively).
+
+    Raises
+    ------
+    SynthesisError
+        When no candidate prefilter could be synthesized.
+    """
+    R = _loop_r(axis, Cv)
+    best: tuple[float, float, PrefilterChoice] | None = None  # (miss, settling, choice)
+    n = 0
+    for factor in SETTLING_FACTORS:
+        for rho in CURRENT_WEIGHTS:
+            try:
+                res = model_matching_prefilter(
+                    R, factor * targets.link_settling_1pct, current_weight=rho, order=order, solver=solver
+                )
+            except SynthesisError:
+                continue
+            n += 1
+            m = velocity_metrics(axis, Cv, prefilter=res.prefilter, nyquist=nyquist)
+            ipk = peak_current(axis, Cv, res.prefilter)
+            miss = _miss(m, ipk, targets)
+            settle = m.link.settling_time_1pct if m.link is not None else math.inf
+            choice = PrefilterChoice(res, rho, m, ipk, targets, miss == 0.0, n)
+            if best is None or (miss, settle) < (best[0], best[1]):
+                best = (miss, settle, choice)
+            if ipk <= targets.peak_current:
+                break  # heavier current weights only slow this target down
+    if best is None:
+        raise SynthesisError("no reference prefilter could be synthesized for this loop")
+    c = best[2]
+    return PrefilterChoice(
+        c.result, c.current_weight, c.metrics, c.peak_current, c.targets, c.meets_targets, n
+    )

@@ -1,0 +1,106 @@
+"""Reference prefilters by H-infinity model matching (lpv_hinf.synthesis.prefilter, workflow.two_dof).
+
+References: the target model's 1 % settling product 6.6384 solves (1 + x) exp(-x) = 0.01
+(checked here by scipy); the Riccati optimum of each model-matching problem is the checked
+SB10FD bisection (lpv_hinf.synthesis.riccati), an independent solution of the same problem;
+every response figure is re-measured with lpv_hinf.analysis.metrics, which the prefilter
+search does not use for its criterion.
+"""
+
+from __future__ import annotations
+
+import math
+
+import control
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from lpv_hinf.analysis.baseline import pi_controller
+from lpv_hinf.analysis.loops import velocity_loop
+from lpv_hinf.analysis.metrics import step_response, velocity_metrics
+from lpv_hinf.errors import SpecError, SynthesisError
+from lpv_hinf.examples import load_example
+from lpv_hinf.implement.discrete import discretize, sos_ss
+from lpv_hinf.synthesis.prefilter import MODEL_SETTLING_PRODUCT, model_matching_prefilter, target_model
+from lpv_hinf.workflow.design import DesignOptions
+from lpv_hinf.workflow.two_dof import ReferenceTargets, peak_current, tune_velocity_prefilter
+
+AXIS = load_example("paper").axis
+ROBUST_PI = (0.8183, 4.081)  # the robust PI of the paper axis (tests/test_design_paper.py)
+
+
+def _r(C):
+    loop = velocity_loop(AXIS, C)
+    s = loop.sys
+    idx = [loop.index("link_velocity"), loop.index("motor_velocity"), loop.index("u")]
+    return control.ss(s.A, s.B[:, :1], s.C[idx, :], s.D[idx, :1])
+
+
+def test_target_model_settles_in_one_percent_band_at_the_stated_time():
+    x = brentq(lambda x: (1 + x) * math.exp(-x) - 0.01, 1.0, 20.0)
+    assert MODEL_SETTLING_PRODUCT == pytest.approx(x, abs=1e-4)
+    M = target_model(0.2)
+    t = np.linspace(0, 1, 20001)
+    _, y = control.step_response(M, t)
+    late = t[np.abs(1 - y) > 0.01]
+    assert late[-1] == pytest.approx(0.2, abs=1e-3)
+    with pytest.raises(SynthesisError):
+        target_model(-1.0)
+
+
+def test_model_matching_prefilter_is_stable_unit_dc_and_matches_riccati():
+    C = pi_controller(*ROBUST_PI)
+    res = model_matching_prefilter(_r(C), 0.15, current_weight=0.3)
+    F = res.prefilter
+    assert np.all(np.linalg.eigvals(F.A).real < 0)
+    assert float(np.real(control.dcgain(F))) == pytest.approx(1.0, abs=1e-12)
+    # LMI level (1 % back-off) against the independent Riccati optimum of the same problem
+    assert res.riccati_gamma is not None
+    assert res.gamma == pytest.approx(res.riccati_gamma, rel=0.03)
+    # the link follows the target far better than without the prefilter (time domain, re-measured)
+    loop_f, loop_1 = velocity_loop(AXIS, C, prefilter=F), velocity_loop(AXIS, C)
+    t = np.linspace(0, 2.0, 4001)
+    _, m = control.step_response(target_model(0.15), t)
+    il = loop_f.index("link_velocity")
+    # (measured: integrated |link - M| 0.0070 with F against 0.0475 without)
+    e_f = np.sum(np.abs(step_response(loop_f.sys, 0, t)[il] - m)) * (t[1] - t[0])
+    e_1 = np.sum(np.abs(step_response(loop_1.sys, 0, t)[il] - m)) * (t[1] - t[0])
+    assert e_f < 0.25 * e_1
+
+
+def test_prefilter_of_the_robust_pi_meets_reference_targets_of_the_reference_pi():
+    """The robust PI's link settles in 0.69 s (1 %); with the prefilter it must reach the
+    reference-tuned PI's 0.156 s (tests/test_design_paper.py) at <= 5 % overshoot and
+    <= 1.5 x that PI's 0.868 A peak current, re-measured here."""
+    C = pi_controller(*ROBUST_PI)
+    assert velocity_metrics(AXIS, C).link.settling_time_1pct > 0.6
+    ref_pi = pi_controller(0.8677, 0.2723)
+    targets = ReferenceTargets(0.1564, 1.5 * peak_current(AXIS, ref_pi))
+    choice = tune_velocity_prefilter(AXIS, C, targets)
+    F = choice.result.prefilter
+    m = velocity_metrics(AXIS, C, prefilter=F)
+    assert choice.meets_targets
+    assert m.link.settling_time_1pct <= 0.1564
+    assert m.link.overshoot <= 0.05 and m.motor.overshoot <= 0.05
+    assert peak_current(AXIS, C, F) <= targets.peak_current
+    # feedback figures untouched by the prefilter: same load response
+    m1 = velocity_metrics(AXIS, C)
+    assert m.load_iae == pytest.approx(m1.load_iae, rel=1e-9)
+    assert m.disk_margin == pytest.approx(m1.disk_margin, rel=1e-9)
+    # discretized: DC gain exactly one, and the discrete loop meets the settling target too
+    Ts = 5e-4
+    sos = discretize(F, Ts)
+    Fd = sos_ss(sos, Ts)
+    assert float(np.real(control.dcgain(Fd))) == pytest.approx(1.0, abs=1e-9)
+    Cd = sos_ss(discretize(C, Ts), Ts)
+    md = velocity_metrics(AXIS, Cd, Ts=Ts, prefilter=Fd)
+    assert md.link.settling_time_1pct <= 1.05 * 0.1564
+
+
+def test_unstable_loop_and_bad_option_are_refused():
+    R = control.ss([[1.0]], [[1.0]], [[1.0], [1.0], [1.0]], [[0.0], [0.0], [0.0]])
+    with pytest.raises(SynthesisError, match="not stable"):
+        model_matching_prefilter(R, 0.1)
+    with pytest.raises(SpecError, match="prefilter"):
+        DesignOptions(prefilter="fast")
