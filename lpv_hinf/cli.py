@@ -36,13 +36,20 @@ def _parser() -> argparse.ArgumentParser:
     src = d.add_mutually_exclusive_group(required=True)
     src.add_argument("--example", choices=["paper", "stiff"], help="a shipped example axis")
     src.add_argument("--axis", type=Path, help="an axis file (TOML, docs/grid_files.md)")
-    d.add_argument("--weights", choices=["zero-preserving", "standard"], default=None)
+    d.add_argument(
+        "--weights",
+        choices=["zero-preserving", "standard", "four-block"],
+        default=None,
+        help="weight family: zero-preserving (the paper's), standard mixed sensitivity, or four-block "
+        "(load-rejection feedback with a damping region, two degrees of freedom)",
+    )
     d.add_argument(
         "--prefilter",
-        choices=["none", "model-matching"],
-        default="none",
-        help="reference prefilter of the velocity loop (two degrees of freedom): none (F = 1, default) "
-        "or model-matching (H-infinity model matching on the link, targets from the axis's reference PI)",
+        choices=["auto", "none", "model-matching"],
+        default="auto",
+        help="reference prefilter of the velocity loop (two degrees of freedom): none (F = 1), "
+        "model-matching (H-infinity model matching on the link, targets from the axis's reference PI), "
+        "or auto (default: model-matching with the four-block weights, none otherwise)",
     )
     d.add_argument("--out", type=Path, default=Path("out"), help="output directory (default: out)")
     d.add_argument("--solver", choices=["CLARABEL", "SCS", "CVXOPT"], default=None)

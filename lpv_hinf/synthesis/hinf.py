@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import control
+import cvxpy as cp
 import numpy as np
 import slycot
 
@@ -35,6 +36,7 @@ from ..analysis.norms import hinf_norm, is_stable
 from ..errors import InfeasibleError, SolverError, SynthesisError
 from .genplant import GeneralizedPlant
 from .lmi import hinfsyn_lmi, lmi_gamma
+from .pole_region import PoleRegion
 from .riccati import hinfsyn_riccati, riccati_assumptions
 
 __all__ = ["SynthesisResult", "synthesize", "minimal_plant"]
@@ -79,6 +81,38 @@ def _central(P: control.StateSpace, gamma: float) -> control.StateSpace | None:
     return control.ss(AK, BK, CK, DK)
 
 
+#: (solver, back-off) pairs tried in turn for a region-constrained synthesis (measured on the
+#: four-block velocity plants: Clarabel and CVXOPT each fail on some plants where the other
+#: succeeds; a larger back-off helps where the reconstruction at the optimum is singular)
+REGION_ATTEMPTS: tuple[tuple[str, float], ...] = (
+    ("CLARABEL", 0.05),
+    ("CVXOPT", 0.05),
+    ("CLARABEL", 0.2),
+    ("CVXOPT", 0.2),
+    ("SCS", 0.05),
+)
+
+
+def _region_synthesis(P, gp, region, solver, backoff, info):
+    """First verified region-constrained LMI controller over the solver/back-off attempts."""
+    attempts = [(solver, backoff)] + [a for a in REGION_ATTEMPTS if a != (solver, backoff)]
+    errors = []
+    for sv, bo in attempts:
+        if sv not in cp.installed_solvers():
+            continue
+        try:
+            res = hinfsyn_lmi(P, gp.ny, gp.nu, solver=sv, backoff=bo, pole_region=region)
+        except (SynthesisError, InfeasibleError, SolverError) as exc:
+            errors.append(f"{sv} at +{bo:.0%}: {exc}")
+            continue
+        if not res.info.get("in_region", True):
+            errors.append(f"{sv} at +{bo:.0%}: closed-loop poles outside the region")
+            continue
+        info["region"] = {"solver": sv, "backoff": bo, "failed_attempts": errors}
+        return res
+    raise SynthesisError("no region-constrained controller: " + "; ".join(errors[-3:]))
+
+
 def synthesize(
     gp: GeneralizedPlant,
     *,
@@ -86,6 +120,7 @@ def synthesize(
     backoff: float = 0.05,
     controller: str = "central",
     cross_check: bool = True,
+    pole_region: PoleRegion | None = None,
 ) -> SynthesisResult:
     """H-infinity controller for a SISO generalized plant (one measurement, one control).
 
@@ -100,6 +135,14 @@ def synthesize(
     cross_check : bool
         Also run the checked Riccati bisection (when its assumptions hold)
         and report its gamma.
+    pole_region : PoleRegion, optional
+        Closed-loop pole region imposed by the LMIs (Chilali-Gahinet, a common
+        Lyapunov matrix); the controller is then the LMI's own
+        (``controller_kind = "lmi-region"``) and ``riccati_gamma`` is the
+        *unconstrained* optimum, a lower bound of ``gamma_opt``.  The region
+        SDP is numerically harder than the plain one, so it is tried with the
+        solvers of :data:`REGION_ATTEMPTS` in turn until a verified controller
+        results.
 
     Raises
     ------
@@ -112,9 +155,13 @@ def synthesize(
     P = minimal_plant(gp.sys)
     timings = {"minreal": time.perf_counter() - t0}
     riccati_ok = not riccati_assumptions(P, gp.ny, gp.nu)
-    use_lmi_controller = controller == "lmi" or not riccati_ok
+    use_lmi_controller = controller == "lmi" or not riccati_ok or pole_region is not None
     info: dict[str, Any] = {}
-    if use_lmi_controller:
+    if pole_region is not None:
+        res = _region_synthesis(P, gp, pole_region, solver, backoff, info)
+        timings["lmi"] = res.timings.get("total", math.nan)
+        gamma_opt, gamma_used = res.gamma_opt, res.gamma
+    elif use_lmi_controller:
         res = hinfsyn_lmi(P, gp.ny, gp.nu, solver=solver, backoff=backoff)
         timings["lmi"] = res.timings.get("total", math.nan)
         gamma_opt, gamma_used = res.gamma_opt, res.gamma
@@ -142,7 +189,11 @@ def synthesize(
             ric_gamma = None
         timings["riccati"] = time.perf_counter() - t1
     if use_lmi_controller:
-        K, kind, norm = res.controller, "lmi", res.closed_loop_norm
+        K, kind, norm = (
+            res.controller,
+            ("lmi-region" if pole_region is not None else "lmi"),
+            res.closed_loop_norm,
+        )
     else:
         K, kind, norm = None, "central", math.inf
         Kc = _central(P, gamma_used)
@@ -155,6 +206,11 @@ def synthesize(
             raise SynthesisError(
                 f"no central controller at gamma = {gamma_used:.6g} (LMI optimum {gamma_opt:.6g})"
             )
+    if pole_region is not None and ric_gamma is not None and gamma_opt < ric_gamma * (1 - 1e-3):
+        raise SynthesisError(
+            f"region-constrained LMI optimum {gamma_opt:.6g} lies below the unconstrained Riccati optimum "
+            f"{ric_gamma:.6g}: the SDP result is wrong"
+        )
     if not math.isfinite(norm) or norm > gamma_used * (1 + 1e-3):
         raise SynthesisError(f"controller does not achieve gamma = {gamma_used:.6g} (norm {norm:.6g})")
     timings["total"] = time.perf_counter() - t0

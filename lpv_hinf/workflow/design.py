@@ -11,6 +11,7 @@ baseline.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -34,6 +35,8 @@ from ..errors import SpecError, SynthesisError
 from ..implement.discrete import DEFAULT_SAMPLE_TIME, discretize, sos_ss
 from ..model.axis import AxisParameters, axis_ss
 from ..synthesis.hinf import SynthesisResult, synthesize
+from ..synthesis.load_weights import FourBlockChoices, four_block_weights
+from ..synthesis.pole_region import PoleRegion
 from ..synthesis.prefilter import MODEL_SETTLING_PRODUCT
 from ..synthesis.reduce import Simplification, crossover_frequency, simplify_controller, zpk
 from ..synthesis.specs import TimeSpecs, position_specs, specs_from_axis
@@ -44,6 +47,7 @@ from ..synthesis.weights import (
     standard_weights,
     zero_preserving_weights,
 )
+from .feedback_search import FeedbackBounds, search_load_gain
 from .two_dof import reference_targets, tune_velocity_prefilter
 
 __all__ = [
@@ -62,9 +66,13 @@ __all__ = [
     "crossover_warnings",
 ]
 
-WEIGHT_FAMILIES = ("zero-preserving", "standard")
-PREFILTERS = ("none", "model-matching")
+WEIGHT_FAMILIES = ("zero-preserving", "standard", "four-block")
+PREFILTERS = ("auto", "none", "model-matching")
 ROBUSTNESS_INERTIA_FACTOR = 1.3  # the paper's +30 % link inertia test
+#: default noise budget of the four-block feedback, relative to the reference-tuned PI's noise gain:
+#: load rejection is bought with noise gain, and at the PI's own noise gain the PI is on the
+#: load-rejection front of the paper axis (docs/two_dof.md)
+NOISE_BUDGET_FACTOR = 2.0
 INTEGRATOR_SHIFT_RATIO = 1e-2  # synthesis model of the position loop: 1/s -> 1/(s + 1e-2/rise_time)
 
 
@@ -91,9 +99,21 @@ class DesignOptions:
     evaluate_robustness: bool = True
     baseline: bool = True
     cross_check: bool = True
-    #: reference prefilter of the velocity loop: "none" (F = 1) or "model-matching"
-    #: (H-infinity model matching on the link, lpv_hinf.workflow.two_dof)
-    prefilter: str = "none"
+    #: reference prefilter of the velocity loop: "none" (F = 1), "model-matching"
+    #: (H-infinity model matching on the link, lpv_hinf.workflow.two_dof) or "auto"
+    prefilter: str = "auto"
+    #: start of the four-block weights (their load gain is searched per axis)
+    four_block: FourBlockChoices = FourBlockChoices()
+    #: noise budget [A per rad/s] of the four-block feedback; None: NOISE_BUDGET_FACTOR times
+    #: the reference-tuned PI's noise gain
+    noise_budget: float | None = None
+
+    @property
+    def velocity_prefilter(self) -> str:
+        """The prefilter actually used: "auto" means model matching for the four-block feedback."""
+        if self.prefilter == "auto":
+            return "model-matching" if self.weights == "four-block" else "none"
+        return self.prefilter
 
     def __post_init__(self) -> None:
         if self.weights not in WEIGHT_FAMILIES:
@@ -260,6 +280,7 @@ def _synthesize_loop(
     integrator: bool,
     far_factor: float,
     slow_cancel_tol: float = 0.0,
+    pole_region: PoleRegion | None = None,
 ) -> LoopDesign:
     """Synthesis -> simplification -> Tustin prewarped at crossover -> sections, for one loop."""
     syn = synthesize(
@@ -268,6 +289,7 @@ def _synthesize_loop(
         backoff=options.backoff,
         controller=options.controller,
         cross_check=options.cross_check,
+        pole_region=pole_region,
     )
 
     def L_of(K: control.LTI) -> control.LTI:
@@ -291,24 +313,76 @@ def _synthesize_loop(
     return LoopDesign(name, W, syn, simp, Kc, sos_ss(sos, options.sample_time), sos, wc)
 
 
+def rigid_body_bandwidth(axis: AxisParameters) -> float:
+    """``Kt / (J_m + J_l / K_r^2)`` [rad/s]: the crossover of a unit proportional gain on the rigid axis."""
+    return axis.torque_constant / (axis.motor_inertia + axis.link_inertia / axis.gear_ratio**2)
+
+
+def _four_block_velocity(
+    axis: AxisParameters, specs: TimeSpecs, G: control.LTI, options: DesignOptions
+) -> LoopDesign:
+    """The four-block feedback (load rejection, damping region, noise budget) with its searched load gain."""
+    nyq = math.pi / options.sample_time
+    budget = options.noise_budget
+    if budget is None:
+        kp, ki, _ = tune_pi(axis, specs)
+        budget = NOISE_BUDGET_FACTOR * velocity_metrics(axis, pi_controller(kp, ki), nyquist=nyq).noise_gain
+    w0 = rigid_body_bandwidth(axis)
+    ax30 = axis.with_(link_inertia=axis.link_inertia * ROBUSTNESS_INERTIA_FACTOR)
+
+    # candidates without the Riccati cross-check (it costs more than the LMIs here); the chosen
+    # one is synthesized again with it
+    quick = dataclasses.replace(options, cross_check=False)
+
+    def evaluate(ch: FourBlockChoices, opts: DesignOptions = quick) -> tuple[LoopDesign, list[LoopMetrics]]:
+        W = four_block_weights(w0, budget, ch)
+        d = _synthesize_loop(
+            "velocity",
+            G,
+            W,
+            opts,
+            integrator=True,
+            far_factor=options.far_factor,
+            pole_region=PoleRegion(min_damping=ch.min_damping),
+        )
+        return d, [velocity_metrics(axis, d.continuous, nyquist=nyq), velocity_metrics(ax30, d.continuous)]
+
+    res = search_load_gain(evaluate, FeedbackBounds(budget), start=options.four_block)
+    d = res.outcome
+    if options.cross_check:
+        d = evaluate(res.choices, options)[0]
+    d.weights.params["search"] = {
+        "feasible": res.feasible,
+        "violation": res.violation,
+        "bounds": {"noise_budget": budget, "zeta_floor": 0.3, "disk_margin_floor": 1.0},
+        "history": res.history,
+    }
+    return d
+
+
 def design_velocity(
     axis: AxisParameters, specs: TimeSpecs | None = None, *, options: DesignOptions = DesignOptions()
 ) -> LoopDesign:
     """Velocity loop (current command from motor-velocity error)."""
     specs = specs or specs_from_axis(axis)
     G = control.tf(axis_ss(axis)[0, 0])
-    W = _weights(options.weights, G, specs, options.zero_preserving, options.standard)
-    d = _synthesize_loop("velocity", G, W, options, integrator=True, far_factor=options.far_factor)
-    Kc, Kd, syn = d.continuous, d.discrete, d.synthesis
     Ts = options.sample_time
     nyq = math.pi / Ts
+    if options.weights == "four-block":
+        d = _four_block_velocity(axis, specs, G, options)
+    else:
+        W = _weights(options.weights, G, specs, options.zero_preserving, options.standard)
+        d = _synthesize_loop("velocity", G, W, options, integrator=True, far_factor=options.far_factor)
+    Kc, Kd, syn = d.continuous, d.discrete, d.synthesis
     F = Fd = None
-    if options.prefilter == "model-matching":
+    if options.velocity_prefilter == "model-matching":
         m0 = velocity_metrics(axis, Kc, nyquist=nyq)
         if m0.stable:
-            choice = tune_velocity_prefilter(
-                axis, Kc, reference_targets(axis, specs, nyquist=nyq), nyquist=nyq, solver=options.solver
+            ax30 = axis.with_(link_inertia=axis.link_inertia * ROBUSTNESS_INERTIA_FACTOR)
+            targets = reference_targets(
+                axis, specs, nyquist=nyq, robust_axis=ax30 if options.evaluate_robustness else None
             )
+            choice = tune_velocity_prefilter(axis, Kc, targets, nyquist=nyq, solver=options.solver)
             F = choice.result.prefilter
             wm = MODEL_SETTLING_PRODUCT / choice.result.model_settling
             d.prefilter = F
@@ -323,6 +397,7 @@ def design_velocity(
                 "full_order": choice.result.full_order,
                 "order": int(F.nstates),
                 "targets": {
+                    "link_settling_1pct_plus30": choice.targets.robust_link_settling_1pct,
                     "link_settling_1pct": choice.targets.link_settling_1pct,
                     "peak_current": choice.targets.peak_current,
                     "overshoot": choice.targets.overshoot,
@@ -405,7 +480,10 @@ def design_position(
     )
     Gp = control.series(Tr, control.ss(control.tf([1.0], [1.0, shift])))
     zeros = Tr.zeros()
-    W = _weights(options.weights, Gp, specs, options.position_zero_preserving, options.standard, zeros)
+    # the four-block family is a velocity-loop (load-rejection) design; the position loop keeps
+    # the plant-zero-preserving weights around the closed velocity loop
+    family = "zero-preserving" if options.weights == "four-block" else options.weights
+    W = _weights(family, Gp, specs, options.position_zero_preserving, options.standard, zeros)
     d = _synthesize_loop(
         "position",
         Gp,

@@ -46,11 +46,19 @@ CURRENT_WEIGHTS = (0.1, 0.3, 1.0)
 
 @dataclass(frozen=True)
 class ReferenceTargets:
-    """What the prefiltered reference step must reach (velocity loop, nominal axis)."""
+    """What the prefiltered reference step must reach (velocity loop).
+
+    ``link_settling_1pct`` and ``peak_current`` hold at the nominal axis; with
+    ``robust_axis`` (the +30 % inertia case) the step on that axis is held to
+    ``robust_link_settling_1pct`` (the reference PI's on the same axis) and
+    the same overshoot and current limits.
+    """
 
     link_settling_1pct: float
     peak_current: float
     overshoot: float = OVERSHOOT
+    robust_axis: AxisParameters | None = None
+    robust_link_settling_1pct: float = math.inf
 
 
 @dataclass(frozen=True)
@@ -75,15 +83,28 @@ def peak_current(axis: AxisParameters, Cv: control.LTI, prefilter: control.LTI |
 
 
 def reference_targets(
-    axis: AxisParameters, specs: TimeSpecs, *, nyquist: float | None = None
+    axis: AxisParameters,
+    specs: TimeSpecs,
+    *,
+    nyquist: float | None = None,
+    robust_axis: AxisParameters | None = None,
 ) -> ReferenceTargets:
-    """Targets from the axis's reference-tuned PI (:func:`lpv_hinf.analysis.baseline.tune_pi`)."""
+    """Targets from the axis's reference-tuned PI (:func:`lpv_hinf.analysis.baseline.tune_pi`).
+
+    With ``robust_axis`` the same PI's link settling on that axis is the target there.
+    """
     kp, ki, _ = tune_pi(axis, specs)
     C = pi_controller(kp, ki)
     m = velocity_metrics(axis, C, nyquist=nyquist)
     if not (m.stable and m.link is not None and math.isfinite(m.link.settling_time_1pct)):
         raise SynthesisError("the reference-tuned PI does not settle on this axis: no reference target")
-    return ReferenceTargets(m.link.settling_time_1pct, CURRENT_RATIO * peak_current(axis, C))
+    robust = math.inf
+    if robust_axis is not None:
+        mr = velocity_metrics(robust_axis, C, nyquist=nyquist)
+        robust = mr.link.settling_time_1pct if mr.stable and mr.link is not None else math.inf
+    return ReferenceTargets(
+        m.link.settling_time_1pct, CURRENT_RATIO * peak_current(axis, C), OVERSHOOT, robust_axis, robust
+    )
 
 
 def _loop_r(axis: AxisParameters, Cv: control.LTI) -> control.StateSpace:
@@ -93,13 +114,13 @@ def _loop_r(axis: AxisParameters, Cv: control.LTI) -> control.StateSpace:
     return control.ss(s.A, s.B[:, :1], s.C[idx, :], s.D[idx, :1])
 
 
-def _miss(m: LoopMetrics, ipk: float, t: ReferenceTargets) -> float:
+def _miss(m: LoopMetrics, ipk: float, t: ReferenceTargets, settling: float) -> float:
     """Relative distance to the targets (0 when all are met)."""
     if not m.stable or m.link is None or m.motor is None:
         return math.inf
     return max(
         0.0,
-        (m.link.settling_time_1pct - t.link_settling_1pct) / t.link_settling_1pct,
+        (m.link.settling_time_1pct - settling) / settling,
         (ipk - t.peak_current) / t.peak_current,
         (m.link.overshoot - t.overshoot) / t.overshoot,
         (m.motor.overshoot - t.overshoot) / t.overshoot,
@@ -117,7 +138,9 @@ def tune_velocity_prefilter(
 ) -> PrefilterChoice:
     """The prefilter for the feedback ``Cv`` that meets ``targets`` fastest, or comes closest.
 
-    Tries the link targets ``SETTLING_FACTORS x targets.link_settling_1pct``
+    Every candidate is judged at the nominal axis and, when ``targets`` has a
+    ``robust_axis``, on that one too (the worse of the two counts).  Tries the
+    link targets ``SETTLING_FACTORS x targets.link_settling_1pct``
     from slow to fast, and for each the current weights ``CURRENT_WEIGHTS``
     from light to heavy until the peak current is within its target; keeps
     the fastest candidate meeting every target (else the one missing them by
@@ -142,7 +165,12 @@ def tune_velocity_prefilter(
             n += 1
             m = velocity_metrics(axis, Cv, prefilter=res.prefilter, nyquist=nyquist)
             ipk = peak_current(axis, Cv, res.prefilter)
-            miss = _miss(m, ipk, targets)
+            miss = _miss(m, ipk, targets, targets.link_settling_1pct)
+            if targets.robust_axis is not None and math.isfinite(targets.robust_link_settling_1pct):
+                ax = targets.robust_axis
+                mr = velocity_metrics(ax, Cv, prefilter=res.prefilter, nyquist=nyquist)
+                ipk_r = peak_current(ax, Cv, res.prefilter)
+                miss = max(miss, _miss(mr, ipk_r, targets, targets.robust_link_settling_1pct))
             settle = m.link.settling_time_1pct if m.link is not None else math.inf
             choice = PrefilterChoice(res, rho, m, ipk, targets, miss == 0.0, n)
             if best is None or (miss, settle) < (best[0], best[1]):
