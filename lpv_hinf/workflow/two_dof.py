@@ -13,20 +13,32 @@ relative to the axis: the reference-tuned PI's link 1 % settling time and
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import control
 import numpy as np
 
 from ..analysis.baseline import pi_controller, tune_pi
-from ..analysis.loops import velocity_loop
-from ..analysis.metrics import LoopMetrics, response_horizon, step_response, time_grid, velocity_metrics
+from ..analysis.loops import position_loop, velocity_loop
+from ..analysis.metrics import (
+    LoopMetrics,
+    position_metrics,
+    response_horizon,
+    step_response,
+    time_grid,
+    velocity_metrics,
+)
 from ..errors import SynthesisError
 from ..model.axis import AxisParameters
 from ..synthesis.prefilter import PrefilterResult, model_matching_prefilter
 from ..synthesis.specs import TimeSpecs
 
 __all__ = [
+    "PositionTargets",
+    "tune_position_prefilter",
+    "position_peak_current",
     "ReferenceTargets",
     "PrefilterChoice",
     "peak_current",
@@ -127,6 +139,42 @@ def _miss(m: LoopMetrics, ipk: float, t: ReferenceTargets, settling: float) -> f
     )
 
 
+def _tune(
+    R: control.StateSpace,
+    base_settling: float,
+    peak_limit: float,
+    judge: Callable[[control.LTI], tuple[float, float, LoopMetrics, float]],
+    targets: Any,
+    *,
+    solver: str,
+    order: int,
+) -> PrefilterChoice:
+    """Scan link targets and current weights; ``judge(F) -> (miss, settling, metrics, peak current)``."""
+    best: tuple[float, float, PrefilterChoice] | None = None  # (miss, settling, choice)
+    n = 0
+    for factor in SETTLING_FACTORS:
+        for rho in CURRENT_WEIGHTS:
+            try:
+                res = model_matching_prefilter(
+                    R, factor * base_settling, current_weight=rho, order=order, solver=solver
+                )
+            except SynthesisError:
+                continue
+            n += 1
+            miss, settle, m, ipk = judge(res.prefilter)
+            choice = PrefilterChoice(res, rho, m, ipk, targets, miss == 0.0, n)
+            if best is None or (miss, settle) < (best[0], best[1]):
+                best = (miss, settle, choice)
+            if ipk <= peak_limit:
+                break  # heavier current weights only slow this target down
+    if best is None:
+        raise SynthesisError("no reference prefilter could be synthesized for this loop")
+    c = best[2]
+    return PrefilterChoice(
+        c.result, c.current_weight, c.metrics, c.peak_current, c.targets, c.meets_targets, n
+    )
+
+
 def tune_velocity_prefilter(
     axis: AxisParameters,
     Cv: control.LTI,
@@ -151,35 +199,102 @@ def tune_velocity_prefilter(
     SynthesisError
         When no candidate prefilter could be synthesized.
     """
-    R = _loop_r(axis, Cv)
-    best: tuple[float, float, PrefilterChoice] | None = None  # (miss, settling, choice)
-    n = 0
-    for factor in SETTLING_FACTORS:
-        for rho in CURRENT_WEIGHTS:
-            try:
-                res = model_matching_prefilter(
-                    R, factor * targets.link_settling_1pct, current_weight=rho, order=order, solver=solver
-                )
-            except SynthesisError:
-                continue
-            n += 1
-            m = velocity_metrics(axis, Cv, prefilter=res.prefilter, nyquist=nyquist)
-            ipk = peak_current(axis, Cv, res.prefilter)
-            miss = _miss(m, ipk, targets, targets.link_settling_1pct)
-            if targets.robust_axis is not None and math.isfinite(targets.robust_link_settling_1pct):
-                ax = targets.robust_axis
-                mr = velocity_metrics(ax, Cv, prefilter=res.prefilter, nyquist=nyquist)
-                ipk_r = peak_current(ax, Cv, res.prefilter)
-                miss = max(miss, _miss(mr, ipk_r, targets, targets.robust_link_settling_1pct))
-            settle = m.link.settling_time_1pct if m.link is not None else math.inf
-            choice = PrefilterChoice(res, rho, m, ipk, targets, miss == 0.0, n)
-            if best is None or (miss, settle) < (best[0], best[1]):
-                best = (miss, settle, choice)
-            if ipk <= targets.peak_current:
-                break  # heavier current weights only slow this target down
-    if best is None:
-        raise SynthesisError("no reference prefilter could be synthesized for this loop")
-    c = best[2]
-    return PrefilterChoice(
-        c.result, c.current_weight, c.metrics, c.peak_current, c.targets, c.meets_targets, n
+
+    def judge(F: control.LTI) -> tuple[float, float, LoopMetrics, float]:
+        m = velocity_metrics(axis, Cv, prefilter=F, nyquist=nyquist)
+        ipk = peak_current(axis, Cv, F)
+        miss = _miss(m, ipk, targets, targets.link_settling_1pct)
+        if targets.robust_axis is not None and math.isfinite(targets.robust_link_settling_1pct):
+            ax = targets.robust_axis
+            mr = velocity_metrics(ax, Cv, prefilter=F, nyquist=nyquist)
+            miss = max(miss, _miss(mr, peak_current(ax, Cv, F), targets, targets.robust_link_settling_1pct))
+        settle = m.link.settling_time_1pct if m.link is not None else math.inf
+        return miss, settle, m, ipk
+
+    return _tune(
+        _loop_r(axis, Cv),
+        targets.link_settling_1pct,
+        targets.peak_current,
+        judge,
+        targets,
+        solver=solver,
+        order=order,
     )
+
+
+@dataclass(frozen=True)
+class PositionTargets:
+    """What the prefiltered position step must reach.
+
+    ``settling_1pct``: motor *and* link position within 1 % of the reference
+    for good [s] (the goal: ``3 / f_ar``); ``motor_overshoot`` (goal 2 %),
+    ``link_overshoot``; ``peak_current`` per rad of reference step [A/rad].
+    """
+
+    settling_1pct: float
+    peak_current: float
+    motor_overshoot: float = 0.02
+    link_overshoot: float = 0.05
+    robust_axis: AxisParameters | None = None
+
+
+def position_peak_current(
+    axis: AxisParameters, Cv: control.LTI, Cp: control.LTI, Fv: control.LTI | None, Fp: control.LTI | None
+) -> float:
+    """Largest |current| [A] in the response to a unit position-reference step [rad]."""
+    loop = position_loop(axis, Cv, Cp, prefilter=Fp, velocity_prefilter=Fv)
+    t = time_grid(loop.sys, response_horizon(loop.sys, 3.0))
+    y = step_response(loop.sys, 0, t)
+    return float(np.max(np.abs(y[loop.index("current")])))
+
+
+def _position_miss(m: LoopMetrics, ipk: float, t: PositionTargets) -> float:
+    if not m.stable or m.link is None or m.motor is None:
+        return math.inf
+    settle = max(m.link.settling_time_1pct, m.motor.settling_time_1pct)
+    return max(
+        0.0,
+        (settle - t.settling_1pct) / t.settling_1pct,
+        (ipk - t.peak_current) / t.peak_current,
+        (m.motor.overshoot - t.motor_overshoot) / t.motor_overshoot,
+        (m.link.overshoot - t.link_overshoot) / t.link_overshoot,
+    )
+
+
+def tune_position_prefilter(
+    axis: AxisParameters,
+    Cv: control.LTI,
+    Fv: control.LTI | None,
+    Cp: control.LTI,
+    targets: PositionTargets,
+    *,
+    nyquist: float | None = None,
+    solver: str = "CLARABEL",
+    order: int = 8,
+) -> PrefilterChoice:
+    """The position loop's prefilter (same search as :func:`tune_velocity_prefilter`).
+
+    The model matching acts on the closed position loop (``theta_ref ->
+    [Kr theta_l, theta_m, current]``, the velocity prefilter ``Fv`` inside it);
+    candidates are judged by the position step on the nominal axis and on
+    ``targets.robust_axis``.
+    """
+    loop = position_loop(axis, Cv, Cp, velocity_prefilter=Fv)
+    s = loop.sys
+    idx = [loop.index("link_position"), loop.index("motor_position"), loop.index("current")]
+    R = control.ss(s.A, s.B[:, :1], s.C[idx, :], s.D[idx, :1])
+
+    def judge(F: control.LTI) -> tuple[float, float, LoopMetrics, float]:
+        m = position_metrics(axis, Cv, Cp, prefilter=F, velocity_prefilter=Fv, nyquist=nyquist)
+        ipk = position_peak_current(axis, Cv, Cp, Fv, F)
+        miss = _position_miss(m, ipk, targets)
+        if targets.robust_axis is not None:
+            ax = targets.robust_axis
+            mr = position_metrics(ax, Cv, Cp, prefilter=F, velocity_prefilter=Fv, nyquist=nyquist)
+            miss = max(miss, _position_miss(mr, position_peak_current(ax, Cv, Cp, Fv, F), targets))
+        settle = (
+            max(m.link.settling_time_1pct, m.motor.settling_time_1pct) if m.link and m.motor else math.inf
+        )
+        return miss, settle, m, ipk
+
+    return _tune(R, targets.settling_1pct, targets.peak_current, judge, targets, solver=solver, order=order)
