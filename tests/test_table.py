@@ -1,4 +1,4 @@
-"""HDF5 schedule table, format version 1 (lpv_hinf.implement.table, docs/schedule_table.md)."""
+"""HDF5 schedule table, format versions 1 and 2 (lpv_hinf.implement.table, docs/schedule_table.md)."""
 
 from __future__ import annotations
 
@@ -17,6 +17,8 @@ from lpv_hinf.implement.table import (
     FORMAT,
     ScheduleTable,
     grid_shape,
+    identity_prefilter_sos,
+    identity_prefilter_ss,
     read_table,
     validate_table,
     write_table,
@@ -56,6 +58,16 @@ def _sos(shape: tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
     return np.stack([sec0, sec1], axis=-2)
 
 
+def _prefilter(shape: tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
+    """A first-order lag with unit DC gain (pole p, b0 + b1 = 1 - p), then an identity section."""
+    p = 0.5 + 0.45 * rng.random(shape)
+    b0 = (1 - p) * rng.random(shape)
+    one, zero = np.ones(shape), np.zeros(shape)
+    sec0 = np.stack([b0, 1 - p - b0, zero, one, -p, zero], axis=-1)
+    sec1 = np.stack([one, zero, zero, one, zero, zero], axis=-1)
+    return np.stack([sec0, sec1], axis=-2)
+
+
 def _genplant(shape: tuple[int, ...], rng: np.random.Generator, *, n: int = 4) -> dict:
     """Random generalized plants (2 + 1 inputs, 2 + 1 outputs) of order n - 1 or n, zero-padded to n."""
     order = rng.integers(n - 1, n + 1, size=shape)
@@ -83,6 +95,8 @@ def make_gridded() -> ScheduleTable:
     gamma[FAILED] = np.nan
     gp = _genplant(shape, rng)
     gp["A"][FAILED] = np.nan  # a failed point's plant may be NaN
+    pf = _prefilter(shape, rng)
+    pf[FAILED] = np.nan
     return ScheduleTable(
         sample_time=5e-4,
         method="gridded",
@@ -115,6 +129,8 @@ def make_gridded() -> ScheduleTable:
             "weights": "zero-preserving",
         },  # fmt: skip
         genplant={"velocity": gp, "position": _genplant(shape, rng, n=5)},
+        velocity_prefilter_sos=pf,
+        position_prefilter_sos=identity_prefilter_sos(shape),
     )
 
 
@@ -152,12 +168,12 @@ def assert_tables_equal(a: ScheduleTable, b: ScheduleTable) -> None:
         assert d1.keys() == d2.keys()
         for key in d1:
             np.testing.assert_array_equal(d1[key], d2[key], err_msg=key)
-    for name in ("velocity_sos", "position_sos"):
+    for name in ("velocity_sos", "position_sos", "velocity_prefilter_sos", "position_prefilter_sos"):
         x, y = getattr(a, name), getattr(b, name)
         assert (x is None) == (y is None)
         if x is not None:
             np.testing.assert_array_equal(x, y)
-    for name in ("velocity_ss", "position_ss"):
+    for name in ("velocity_ss", "position_ss", "velocity_prefilter_ss", "position_prefilter_ss"):
         x, y = getattr(a, name), getattr(b, name)
         assert (x is None) == (y is None)
         if x is not None:
@@ -227,7 +243,7 @@ def test_root_attributes_follow_design(gridded_file: Path) -> None:
     with h5py.File(gridded_file, "r") as f:
         a = f.attrs
         assert a["format"] == "lpv-hinf-schedule"
-        assert a["format_version"] == 1 and np.issubdtype(a["format_version"].dtype, np.integer)
+        assert a["format_version"] == 2 and np.issubdtype(a["format_version"].dtype, np.integer)
         assert a["sample_time"] == 5e-4
         assert a["method"] == "gridded"
         assert list(a["parameter_names"]) == ["link_inertia", "stiffness"]
@@ -335,10 +351,101 @@ def test_unknown_format_version(gridded_file: Path) -> None:
         read_table(gridded_file)
 
 
-def test_format_version_2_is_read(gridded_file: Path) -> None:
-    # version 2 only adds datasets (the prefilters): a version-2 file reads like a version-1 one
-    edit(gridded_file, lambda f: f.attrs.__setitem__("format_version", np.int64(2)))
-    assert_tables_equal(read_table(gridded_file), make_gridded())
+def test_version_1_table_reads_with_identity_prefilters(gridded_file: Path, tmp_path: Path) -> None:
+    # a version-1 file (no prefilter datasets) still loads; both loops get F = 1
+    def to_v1(f):
+        f.attrs["format_version"] = np.int64(1)
+        del f["velocity/prefilter_sos"], f["position/prefilter_sos"]
+
+    edit(gridded_file, to_v1)
+    back = read_table(gridded_file)
+    expected = make_gridded()
+    expected.velocity_prefilter_sos = identity_prefilter_sos((3, 4))
+    assert_tables_equal(back, expected)
+    assert back.position_prefilter_sos.shape == (3, 4, 1, 6)
+    np.testing.assert_array_equal(
+        back.position_prefilter_sos[..., 0, :], np.tile([1, 0, 0, 1, 0, 0], (3, 4, 1))
+    )
+    poly = tmp_path / "poly.h5"
+    write_table(poly, make_polytopic())
+
+    def poly_v1(f):
+        f.attrs["format_version"] = np.int64(1)
+        del f["velocity/prefilter_ss"], f["position/prefilter_ss"]
+
+    edit(poly, poly_v1)
+    pf = read_table(poly).velocity_prefilter_ss
+    assert pf["A"].shape == (2, 2, 0, 0) and np.all(pf["D"] == 1.0)
+
+
+def test_version_2_needs_the_prefilters(gridded_file: Path, tmp_path: Path) -> None:
+    edit(gridded_file, lambda f: f.__delitem__("position/prefilter_sos"))
+    with raises("/position/prefilter_sos (format version 2) missing"):
+        read_table(gridded_file)
+    poly = tmp_path / "poly.h5"
+    write_table(poly, make_polytopic())
+    edit(poly, lambda f: f.__delitem__("velocity/prefilter_ss"))
+    with raises("/velocity/prefilter_ss (format version 2) missing"):
+        read_table(poly)
+
+
+def test_prefilter_round_trip_and_layout(gridded_file: Path) -> None:
+    with h5py.File(gridded_file, "r") as f:
+        assert f["velocity/prefilter_sos"].shape == (3, 4, 2, 6)
+        assert f["position/prefilter_sos"].shape == (3, 4, 1, 6)
+    back = read_table(gridded_file)
+    np.testing.assert_array_equal(back.velocity_prefilter_sos, make_gridded().velocity_prefilter_sos)
+    assert "velocity/prefilter_sos" not in back.point_data  # reserved, not point data
+
+
+@pytest.mark.parametrize(
+    "row, text",
+    [
+        ([0.2, 0.2, 0.0, 1.0, -0.5, 0.0], "section 0 has DC gain 0.8, expected 1"),
+        ([0.5, 0.5, 0.0, 1.0, -1.0, 0.0], "section 0 is unstable"),  # an integrator: not for F
+        ([1.0, 0.5, 0.0, 1.0, -1.5, 0.0], "section 0 is unstable"),
+        ([np.nan, 0.5, 0.0, 1.0, -0.5, 0.0], "contains NaN"),
+    ],
+)
+def test_bad_prefilter_section_is_named(row, text) -> None:
+    t = make_gridded()
+    t.velocity_prefilter_sos[1, 2, 0] = row
+    with raises("/velocity/prefilter_sos[1, 2]"):
+        validate_table(t)
+    with raises(text):
+        validate_table(t)
+
+
+def test_prefilter_of_the_other_method_is_refused() -> None:
+    t = make_gridded()
+    t.velocity_prefilter_ss = identity_prefilter_ss(2)
+    with raises("/velocity/prefilter_ss given but method is 'gridded'"):
+        validate_table(t)
+    p = make_polytopic()
+    p.position_prefilter_sos = identity_prefilter_sos((3, 2))
+    with raises("/position/prefilter_sos given but method is 'polytopic'"):
+        validate_table(p)
+
+
+def test_polytopic_prefilter_round_trip_and_checks(tmp_path: Path) -> None:
+    # F(z) = (1 - p) / (z - p) at every vertex, a different pole per vertex: DC gain 1
+    p = make_polytopic()
+    poles = np.array([[0.5, 0.6], [0.7, 0.8]])
+    pf = {"A": poles[..., None, None], "B": np.ones((2, 2, 1, 1)),
+          "C": (1 - poles)[..., None, None], "D": np.zeros((2, 2, 1, 1))}  # fmt: skip
+    p.velocity_prefilter_ss = pf
+    path = tmp_path / "poly.h5"
+    write_table(path, p)
+    back = read_table(path)
+    assert_tables_equal(p, back)
+    assert back.position_prefilter_ss["A"].shape == (2, 2, 0, 0)  # F = 1 by default
+    p.velocity_prefilter_ss["C"] = p.velocity_prefilter_ss["C"] * 1.1
+    with raises("/velocity/prefilter_ss[0, 0] has DC gain 1.1"):
+        validate_table(p)
+    p.velocity_prefilter_ss["A"] = p.velocity_prefilter_ss["A"] + 0.25  # vertex [1, 1]: pole 1.05
+    p.velocity_prefilter_ss["C"] = 1 - p.velocity_prefilter_ss["A"]
+    with raises("/velocity/prefilter_ss/A[1, 1] is not stable"):
+        validate_table(p)
 
 
 def test_table_without_genplant_reads(gridded_file: Path) -> None:
@@ -508,6 +615,9 @@ def test_gridded_constructor_defaults() -> None:
     )  # fmt: skip
     assert g.status.shape == (3, 4) and not g.status.any()
     assert g.provenance["created_by"].startswith("lpv_hinf")
+    # no prefilter given: F = 1, one identity section at every point
+    np.testing.assert_array_equal(g.velocity_prefilter_sos, identity_prefilter_sos((3, 4)))
+    np.testing.assert_array_equal(g.position_prefilter_sos, identity_prefilter_sos((3, 4)))
     with raises("/position/sos[2, 0] contains NaN"):
         validate_table(g)
 
@@ -552,6 +662,7 @@ def test_doc_names_every_dataset_the_writer_creates(gridded_file: Path, tmp_path
     for name in sorted(seen - point_data - verification - provenance):
         # documented once for both loops
         name = name.replace("position/ss/", "velocity/ss/").replace("position/genplant", "velocity/genplant")
+        name = name.replace("position/prefilter_ss", "velocity/prefilter_ss")
         group, _, leaf = name.partition("/")
         if group in ("axes", "plant") and leaf:  # documented as /axes/<name>, /plant/<name>
             assert f"`/{group}/<name>`" in doc and (group == "axes" or f"`{leaf}`" in doc), name

@@ -2,8 +2,8 @@
 
 The table is the only thing that travels from the design (``lpv-hinf schedule``) to
 the runtime scheduler and to verification, which reads the table back and never the
-in-memory objects.  The schema is the contract documented in docs/schedule_table.md ("Schedule table (HDF5),
-format version 1") and is documented in ``docs/schedule_table.md``; in short::
+in-memory objects.  The schema is the contract documented in ``docs/schedule_table.md``;
+this module writes format version 2 and reads versions 1 and 2; in short::
 
     /                     attrs: format, format_version, sample_time, method,
                                  parameter_names, created_by, other provenance strings
@@ -11,8 +11,12 @@ format version 1") and is documented in ``docs/schedule_table.md``; in short::
     /plant/<name>         every physical parameter, scalar or grid-shaped float64
     /velocity/sos         gridded: grid_shape + (n_sections, 6), scipy sos layout
     /position/sos
+    /velocity/prefilter_sos   v2, gridded: the reference prefilter F, same layout as sos
+    /position/prefilter_sos     (identity sections [1 0 0 1 0 0] where a loop has none)
     /velocity/ss/{A,B,C,D}  polytopic: (2,)*n_axes + matrix shape; attr vertex_coordinates
     /position/ss/{A,B,C,D}
+    /velocity/prefilter_ss/{A,B,C,D}   v2, polytopic: F at the vertices, like ss
+    /position/prefilter_ss/{A,B,C,D}
     /velocity/genplant/{A,B,C,D,order}   optional: the generalized plant of the
     /position/genplant/{A,B,C,D,order}     synthesis per point (zero-padded); attrs nmeas, ncon
     /velocity/<name>, /position/<name>   extra per-point arrays ("point data")
@@ -65,6 +69,8 @@ __all__ = [
     "OPTIONAL_PLANT_NAMES",
     "ScheduleTable",
     "grid_shape",
+    "identity_prefilter_sos",
+    "identity_prefilter_ss",
     "validate_table",
     "write_table",
     "read_table",
@@ -73,7 +79,7 @@ __all__ = [
 #: Value of the root attribute ``format``.
 FORMAT = "lpv-hinf-schedule"
 #: The ``format_version`` this module writes.
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 #: The ``format_version`` values this module reads (version 2 adds the reference prefilters).
 READ_VERSIONS: tuple[int, ...] = (1, 2)
 #: Values of the root attribute ``method``.
@@ -86,13 +92,32 @@ OPTIONAL_PLANT_NAMES: tuple[str, ...] = ("current_limit",)
 _SS_KEYS = ("A", "B", "C", "D")
 _GENPLANT_KEYS = ("A", "B", "C", "D", "order")
 _RESERVED_ROOT = ("format", "format_version", "sample_time", "method", "parameter_names")
-_RESERVED_LOOP_NAMES = ("sos", "ss", "genplant")
+_RESERVED_LOOP_NAMES = ("sos", "ss", "genplant", "prefilter_sos", "prefilter_ss")
 _STRICTLY_POSITIVE = set(_POSITIVE) | {"current_limit"}
 # a0 of every section must be 1; allow for the last bit of a computed normalisation.
 _A0_TOL = 1e-12
 _INTEGRATOR_TOL = 1e-9
+# every prefilter section has unit DC gain: |sum(b) - sum(a)| <= tol * sum(|coefficients|)
+_PREFILTER_DC_TOL = 1e-9
 # Plant values on a scheduling axis must equal the axis values (same numbers copied).
 _AXIS_RTOL = 1e-12
+_IDENTITY_SECTION = (1.0, 0.0, 0.0, 1.0, 0.0, 0.0)
+
+
+def identity_prefilter_sos(shape: tuple[int, ...], n_sections: int = 1) -> np.ndarray:
+    """``F = 1`` at every point: identity sections ``[1, 0, 0, 1, 0, 0]``, ``shape + (n_sections, 6)``."""
+    return np.broadcast_to(np.array(_IDENTITY_SECTION), tuple(shape) + (int(n_sections), 6)).copy()
+
+
+def identity_prefilter_ss(n_axes: int) -> dict[str, np.ndarray]:
+    """``F = 1`` at every vertex: a static gain (no state, ``D = 1``), vertex shape ``(2,) * n_axes``."""
+    lead = (2,) * int(n_axes)
+    return {
+        "A": np.zeros(lead + (0, 0)),
+        "B": np.zeros(lead + (0, 1)),
+        "C": np.zeros(lead + (1, 0)),
+        "D": np.ones(lead + (1, 1)),
+    }
 
 
 def _default_provenance() -> dict[str, str]:
@@ -101,7 +126,7 @@ def _default_provenance() -> dict[str, str]:
 
 @dataclass(eq=False)
 class ScheduleTable:
-    """In-memory image of a schedule table (format version 1).
+    """In-memory image of a schedule table (format version 2).
 
     See ``docs/schedule_table.md`` for the meaning of every field; the field names
     follow the HDF5 layout.  Use :meth:`gridded` / :meth:`polytopic` for a
@@ -154,6 +179,15 @@ class ScheduleTable:
         order (its plant is ``A[i][:o, :o], B[i][:o], C[i][:, :o], D[i]``);
         ``nmeas``, ``ncon``: the measurements and controls (last outputs and
         inputs).  What verification needs to re-check gamma without the design code.
+    velocity_prefilter_sos, position_prefilter_sos : ndarray or None
+        Gridded: the reference prefilter ``F`` of the loop (``u = C (F r - y)``),
+        ``grid_shape + (n_sections, 6)`` in the layout of ``velocity_sos``; every
+        section stable with unit DC gain (so that interpolated prefilters keep
+        ``F(1) = 1``).  ``None`` means ``F = 1`` (written as one identity section).
+    velocity_prefilter_ss, position_prefilter_ss : dict or None
+        Polytopic: ``F`` at the vertices, ``{"A", "B", "C", "D"}`` with the
+        layout of ``velocity_ss`` (combined with the same vertex weights); each
+        vertex stable with DC gain 1.  ``None`` means ``F = 1``.
     """
 
     sample_time: float
@@ -173,6 +207,10 @@ class ScheduleTable:
     verification_attrs: dict[str, Any] = field(default_factory=dict)
     provenance: dict[str, str] = field(default_factory=_default_provenance)
     genplant: dict[str, dict[str, Any]] = field(default_factory=dict)
+    velocity_prefilter_sos: np.ndarray | None = None
+    position_prefilter_sos: np.ndarray | None = None
+    velocity_prefilter_ss: dict[str, np.ndarray] | None = None
+    position_prefilter_ss: dict[str, np.ndarray] | None = None
 
     @classmethod
     def gridded(
@@ -191,11 +229,15 @@ class ScheduleTable:
         verification_attrs: Mapping[str, Any] | None = None,
         provenance: Mapping[str, str] | None = None,
         genplant: Mapping[str, Mapping[str, Any]] | None = None,
+        velocity_prefilter_sos: Any = None,
+        position_prefilter_sos: Any = None,
     ) -> ScheduleTable:
         """A gridded table; ``status=None`` means every point ok.
 
         ``provenance`` defaults to ``{"created_by": "lpv_hinf <version>"}``; a
-        given mapping without ``created_by`` gets that default added.
+        given mapping without ``created_by`` gets that default added.  A
+        prefilter left at ``None`` becomes one identity section at every point
+        (``F = 1``).
         """
         return cls._build(
             "gridded",
@@ -215,6 +257,7 @@ class ScheduleTable:
             verification_attrs,
             provenance,
             genplant,
+            prefilters=(velocity_prefilter_sos, position_prefilter_sos),
         )
 
     @classmethod
@@ -237,8 +280,11 @@ class ScheduleTable:
         verification_attrs: Mapping[str, Any] | None = None,
         provenance: Mapping[str, str] | None = None,
         genplant: Mapping[str, Mapping[str, Any]] | None = None,
+        velocity_prefilter_ss: Mapping[str, Any] | None = None,
+        position_prefilter_ss: Mapping[str, Any] | None = None,
     ) -> ScheduleTable:
-        """A polytopic table; ``status=None`` means every point ok."""
+        """A polytopic table; ``status=None`` means every point ok; a prefilter
+        left at ``None`` becomes the static gain 1 at every vertex."""
         return cls._build(
             "polytopic",
             sample_time,
@@ -257,6 +303,7 @@ class ScheduleTable:
             verification_attrs,
             provenance,
             genplant,
+            prefilters=(velocity_prefilter_ss, position_prefilter_ss),
         )
 
     @classmethod
@@ -279,6 +326,7 @@ class ScheduleTable:
         verification_attrs,
         provenance,
         genplant=None,
+        prefilters=(None, None),
     ) -> ScheduleTable:
         names = tuple(parameter_names)
         axes = {k: np.asarray(v, dtype=np.float64) for k, v in axes.items()}
@@ -289,6 +337,15 @@ class ScheduleTable:
             status_reason = np.full(shape, "", dtype=object).astype(str)
         prov = _default_provenance()
         prov.update(provenance or {})
+        pf_sos: list[np.ndarray | None] = [None, None]
+        pf_ss: list[dict[str, np.ndarray] | None] = [None, None]
+        for k, pf in enumerate(prefilters):
+            if method == "gridded":
+                pf_sos[k] = identity_prefilter_sos(shape) if pf is None else np.asarray(pf, dtype=np.float64)
+            elif pf is None:
+                pf_ss[k] = identity_prefilter_ss(len(names))
+            else:
+                pf_ss[k] = {key: np.asarray(v) for key, v in pf.items()}
         return cls(
             sample_time=sample_time,
             method=method,
@@ -307,6 +364,10 @@ class ScheduleTable:
             verification_attrs=dict(verification_attrs or {}),
             provenance=prov,
             genplant={k: dict(v) for k, v in (genplant or {}).items()},
+            velocity_prefilter_sos=pf_sos[0],
+            position_prefilter_sos=pf_sos[1],
+            velocity_prefilter_ss=pf_ss[0],
+            position_prefilter_ss=pf_ss[1],
         )
 
 
@@ -501,7 +562,14 @@ def _check_status(table: ScheduleTable, shape: tuple[int, ...]) -> np.ndarray:
     return status
 
 
-def _check_sos(where: str, value: Any, shape: tuple[int, ...], status: np.ndarray) -> None:
+def _check_sos(
+    where: str, value: Any, shape: tuple[int, ...], status: np.ndarray, *, prefilter: bool = False
+) -> None:
+    """Layout, finiteness, ``a0 = 1`` and stability of a grid of sections.
+
+    ``prefilter``: a reference prefilter, strictly stable (no integrator) with
+    unit DC gain in every section.
+    """
     sos = _real_array(value, where)
     n = len(shape)
     if sos.ndim != n + 2 or sos.shape[:n] != shape or sos.shape[-1] != 6 or sos.shape[-2] < 1:
@@ -527,6 +595,8 @@ def _check_sos(where: str, value: Any, shape: tuple[int, ...], status: np.ndarra
         # integral action: one pole exactly at z = 1 (1 + a1 + a2 = 0), the other
         # one (= a2, the product of the two) strictly inside the unit circle
         integrator = (np.abs(1.0 + a1 + a2) <= _INTEGRATOR_TOL) & (np.abs(a2) < 1.0)
+    if prefilter:
+        integrator = np.zeros_like(integrator)
     bad = ok[..., None] & unstable & ~integrator
     if bad.any():
         *i, s = np.argwhere(bad)[0]
@@ -537,6 +607,40 @@ def _check_sos(where: str, value: Any, shape: tuple[int, ...], status: np.ndarra
             f"a1 = {float(a1[i + (s,)])!r}, a2 = {float(a2[i + (s,)])!r})"
             f"{_more(int(bad.any(axis=-1).sum()))}"
         )
+    if prefilter:
+        with np.errstate(invalid="ignore"):
+            dc = np.abs(sos[..., :3].sum(axis=-1) - sos[..., 3:].sum(axis=-1))
+            bad = ok[..., None] & ~(dc <= _PREFILTER_DC_TOL * np.abs(sos).sum(axis=-1))
+        if bad.any():
+            *i, s = np.argwhere(bad)[0]
+            i = tuple(i)
+            row = sos[i + (s,)]
+            _fail(
+                f"{_idx(where, i)} section {s} has DC gain {float(row[:3].sum() / row[3:].sum())!r}, "
+                "expected 1 (every prefilter section has unit DC gain, so that F(1) = 1 "
+                f"survives interpolation){_more(int(bad.any(axis=-1).sum()))}"
+            )
+
+
+def _check_prefilter_ss(where: str, ss: Mapping[str, Any], n_axes: int) -> None:
+    """Vertex prefilters: single input and output, every vertex stable with DC gain 1."""
+    mats = {k: np.asarray(ss[k], dtype=np.float64) for k in _SS_KEYS}
+    nx = mats["A"].shape[-1]
+    if mats["B"].shape[-1] != 1 or mats["C"].shape[-2] != 1:
+        _fail(
+            f"{where}: a prefilter has one input and one output, got B {mats['B'].shape}, C {mats['C'].shape}"
+        )
+    for idx in np.ndindex(*((2,) * n_axes)):
+        A, B, C, D = (mats[k][idx] for k in _SS_KEYS)
+        if nx:
+            rho = float(np.max(np.abs(np.linalg.eigvals(A))))
+            if not rho < 1.0:
+                _fail(f"{_idx(where + '/A', idx)} is not stable (spectral radius {rho!r}; F must be stable)")
+            dc = float((C @ np.linalg.solve(np.eye(nx) - A, B) + D)[0, 0])
+        else:
+            dc = float(D[0, 0])
+        if not abs(dc - 1.0) <= 1e-8:
+            _fail(f"{_idx(where, idx)} has DC gain {dc!r}, expected 1 (F(1) = 1)")
 
 
 def _check_ss(where: str, ss: Any, n_axes: int) -> None:
@@ -601,6 +705,23 @@ def _check_controllers(table: ScheduleTable, shape: tuple[int, ...], status: np.
         sos = getattr(table, f"{loop}_sos")
         if sos is not None:
             _check_sos(f"/{loop}/sos", sos, shape, status)
+    for loop in LOOPS:
+        pf_sos = getattr(table, f"{loop}_prefilter_sos")
+        pf_ss = getattr(table, f"{loop}_prefilter_ss")
+        if table.method == "gridded":
+            if pf_ss is not None:
+                _fail(f"/{loop}/prefilter_ss given but method is 'gridded' (use /{loop}/prefilter_sos)")
+            if pf_sos is not None:
+                _check_sos(f"/{loop}/prefilter_sos", pf_sos, shape, status, prefilter=True)
+        else:
+            if pf_sos is not None:
+                _fail(
+                    f"/{loop}/prefilter_sos given but method is 'polytopic' "
+                    f"(a polytopic table carries its prefilters at the vertices, /{loop}/prefilter_ss)"
+                )
+            if pf_ss is not None:
+                _check_ss(f"/{loop}/prefilter_ss", pf_ss, n)
+                _check_prefilter_ss(f"/{loop}/prefilter_ss", pf_ss, n)
 
 
 def _is_int_scalar(value: Any) -> bool:
@@ -715,7 +836,7 @@ def _check_extras(table: ScheduleTable, shape: tuple[int, ...]) -> None:
 
 
 def validate_table(table: ScheduleTable) -> None:
-    """Check a table against the format-version-1 schema.
+    """Check a table against the schema (format version 2; a prefilter of ``None`` is ``F = 1``).
 
     The same checks run before :func:`write_table` writes and after
     :func:`read_table` reads.  Points with ``status == 1`` may hold NaN controller
@@ -723,7 +844,9 @@ def validate_table(table: ScheduleTable) -> None:
     (``|a2| < 1`` and ``|a1| < 1 + a2`` for every section; one pole exactly at
     ``z = 1``, integral action, is accepted when the section's other pole is
     inside) are checked at the points with ``status == 0`` only.  Polytopic vertex matrices must be finite
-    (vertex controllers need not be stable on their own).
+    (vertex controllers need not be stable on their own).  Prefilters must be
+    stable (no integrator) with unit DC gain in every section (gridded) or at
+    every vertex (polytopic).
 
     Raises
     ------
@@ -790,6 +913,16 @@ def _write_contents(f: h5py.File, table: ScheduleTable) -> None:
             for k in _SS_KEYS:
                 s.create_dataset(k, data=np.asarray(ss[k], dtype=np.float64))
             s.attrs["vertex_coordinates"] = table.vertex_coordinates
+        if table.method == "gridded":
+            pf = getattr(table, f"{loop}_prefilter_sos")
+            pf = identity_prefilter_sos(grid_shape(table)) if pf is None else pf
+            g.create_dataset("prefilter_sos", data=np.asarray(pf, dtype=np.float64))
+        else:
+            pf = getattr(table, f"{loop}_prefilter_ss")
+            pf = identity_prefilter_ss(len(table.parameter_names)) if pf is None else pf
+            s = g.create_group("prefilter_ss")
+            for k in _SS_KEYS:
+                s.create_dataset(k, data=np.asarray(pf[k], dtype=np.float64))
     for loop, gp in table.genplant.items():
         g = f[loop].create_group("genplant")
         for k in _SS_KEYS:
@@ -1001,6 +1134,8 @@ def _read_contents(f: h5py.File) -> ScheduleTable:
 
     sos: dict[str, np.ndarray | None] = {}
     ss: dict[str, dict[str, np.ndarray] | None] = {}
+    pf_sos: dict[str, np.ndarray | None] = {}
+    pf_ss: dict[str, dict[str, np.ndarray] | None] = {}
     point_data: dict[str, np.ndarray] = {}
     genplant: dict[str, dict[str, Any]] = {}
     vertex_coordinates = None
@@ -1019,6 +1154,19 @@ def _read_contents(f: h5py.File) -> ScheduleTable:
                 vertex_coordinates = _as_str(
                     _attr_value(s.attrs["vertex_coordinates"]), "/velocity/ss attribute vertex_coordinates"
                 )
+        # version 1 has no prefilters (F = 1); version 2 requires them
+        pf_sos[loop] = pf_ss[loop] = None
+        if method == "gridded":
+            if version >= 2:
+                pf_sos[loop] = _read_float(g, "prefilter_sos", f"/{loop}/prefilter_sos (format version 2)")
+            else:
+                pf_sos[loop] = identity_prefilter_sos(tuple(axes[n].size for n in names))
+        elif method == "polytopic":
+            if version >= 2:
+                s = _child(g, "prefilter_ss", f"/{loop}/prefilter_ss (format version 2)", kind=h5py.Group)
+                pf_ss[loop] = {k: _read_float(s, k, f"/{loop}/prefilter_ss/{k}") for k in _SS_KEYS}
+            else:
+                pf_ss[loop] = identity_prefilter_ss(len(names))
         gp = _child(g, "genplant", f"/{loop}/genplant", kind=h5py.Group, required=False)
         if gp is not None:
             genplant[loop] = _read_genplant(gp, f"/{loop}/genplant")
@@ -1055,6 +1203,10 @@ def _read_contents(f: h5py.File) -> ScheduleTable:
         verification_attrs=verification_attrs,
         provenance=provenance,
         genplant=genplant,
+        velocity_prefilter_sos=pf_sos["velocity"],
+        position_prefilter_sos=pf_sos["position"],
+        velocity_prefilter_ss=pf_ss["velocity"],
+        position_prefilter_ss=pf_ss["position"],
     )
 
 
