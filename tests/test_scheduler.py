@@ -6,13 +6,16 @@ import copy
 import math
 import re
 
+import control
 import h5py
 import numpy as np
 import pytest
 import scipy.signal as sig
 from scipy.interpolate import RegularGridInterpolator
 
+from lpv_hinf.analysis.baseline import setpoint_prefilter
 from lpv_hinf.errors import LpvHinfError, TableFormatError
+from lpv_hinf.implement.discrete import discretize, prefilter_sections, sos_ss
 from lpv_hinf.implement.scheduler import (
     CascadeRunner,
     LoopRunner,
@@ -20,7 +23,7 @@ from lpv_hinf.implement.scheduler import (
     ScheduledController,
     parse_vertex_coordinates,
 )
-from lpv_hinf.implement.table import ScheduleTable, write_table
+from lpv_hinf.implement.table import ScheduleTable, identity_prefilter_sos, write_table
 
 TS = 5e-4
 FIXED = {
@@ -594,3 +597,225 @@ def test_exact_integrator_sections_run_and_do_not_wind_up():
         run.step(10.0, link_inertia=1500.0)
     assert abs(run.state[0, 0]) < 10.0  # held, not wound up (would be ~ 0.02 * 10 * 1000 = 200)
     assert run.step(-1.0, link_inertia=1500.0) < 0.0
+
+
+# ------------------------------------------------------------------ reference prefilters (format v2)
+
+
+def _velocity_prefilter(jl: float, k: float) -> control.TransferFunction:
+    """A setpoint-weight prefilter (b s + ki) / (s + ki) times a damped second-order lag,
+    both moving with the grid point (a real, non-trivial F with F(0) = 1)."""
+    ki, b = 20.0 + 0.01 * jl, 0.3 + 0.1 * k / 1e6
+    wn = 150.0 + 20.0 * k / 1e6
+    return setpoint_prefilter(ki, b) * control.tf([wn * wn], [1.0, 2 * 0.8 * wn, wn * wn])
+
+
+def _position_prefilter(jl: float, k: float) -> control.TransferFunction:
+    tau = 0.02 + 1e-5 * jl
+    return control.tf([1.0], [tau, 1.0])
+
+
+def make_prefiltered_table(**kw) -> ScheduleTable:
+    """The fixture table with both prefilters (Tustin at TS, unit-DC sections, the position
+    prefilter padded with an identity section)."""
+    t = make_table(**kw)
+    shape = (JL.size, K.size)
+    vpf = np.zeros(shape + (2, 6))
+    ppf = np.zeros(shape + (2, 6))
+    for i, j in np.ndindex(*shape):
+        vpf[i, j] = prefilter_sections(discretize(_velocity_prefilter(JL[i], K[j]), TS), n_sections=2)
+        ppf[i, j] = prefilter_sections(discretize(_position_prefilter(JL[i], K[j]), TS), n_sections=2)
+    t.velocity_prefilter_sos = vpf
+    t.position_prefilter_sos = ppf
+    return t
+
+
+@pytest.fixture(scope="module")
+def pf_table() -> ScheduleTable:
+    return make_prefiltered_table()
+
+
+@pytest.fixture(scope="module")
+def pf_sched(pf_table) -> Schedule:
+    return Schedule.from_table(pf_table)
+
+
+def test_identity_prefilter_is_bit_identical_to_no_prefilter(tmp_path, table, sched):
+    # the same controllers with F = 1 written as three identity sections, and as a version-1 file
+    # without prefilter datasets: every runner output and state must be the same bits
+    t3 = copy.deepcopy(table)
+    t3.velocity_prefilter_sos = identity_prefilter_sos((JL.size, K.size), 3)
+    t3.position_prefilter_sos = identity_prefilter_sos((JL.size, K.size), 3)
+    write_table(tmp_path / "v1.h5", table)
+    with h5py.File(tmp_path / "v1.h5", "r+") as f:
+        f.attrs["format_version"] = np.int64(1)
+        del f["velocity/prefilter_sos"], f["position/prefilter_sos"]
+    schedules = [sched, Schedule.from_table(t3), Schedule.load(tmp_path / "v1.h5")]
+    assert not any(s.has_prefilter(lp) for s in schedules for lp in ("velocity", "position"))
+    rng = np.random.default_rng(7)
+    n = 1500
+    jl = 900.0 + 1700.0 * np.abs(np.sin(np.arange(n) / 200.0))
+    inputs = rng.standard_normal((n, 3)) * [0.02, 0.02, 0.5]
+    outs = []
+    for s in schedules:
+        cas = CascadeRunner(s, limit=4.0)
+        lr = LoopRunner(s, "velocity", limit=5.0)
+        lr2 = LoopRunner(s, "velocity", limit=5.0)
+        rec = []
+        for k in range(n):
+            p = {"link_inertia": float(jl[k]), "stiffness": 2.1e6}
+            r, y, w = inputs[k]
+            rec.append((cas.step(r, y, w, **p), lr.track(r, y, **p), lr2.step(r - y, **p), cas.saturated))
+        outs.append((np.array(rec), cas.state, lr.state))
+    a, *others = outs
+    for b in others:
+        assert np.array_equal(a[0], b[0])
+        assert all(np.array_equal(a[1][key], b[1][key]) for key in ("velocity", "position"))
+        assert np.array_equal(a[2], b[2])
+    assert np.array_equal(a[0][:, 1], a[0][:, 2])  # track(r, y) == step(r - y), bit for bit
+    assert 0.05 < a[0][:, 3].mean() < 0.95  # the limit was active part of the time
+    k = schedules[2].controller_at("position", link_inertia=1000.0, stiffness=2e6)
+    np.testing.assert_array_equal(k.prefilter_sos, [[1.0, 0, 0, 1, 0, 0]])
+
+
+def test_prefilter_interpolated_like_the_sections(pf_sched, pf_table):
+    # at a grid point: the stored sections; between: the bilinear combination of the corners
+    for loop in ("velocity", "position"):
+        stored = getattr(pf_table, f"{loop}_prefilter_sos")
+        k = pf_sched.controller_at(loop, link_inertia=float(JL[2]), stiffness=float(K[1]))
+        np.testing.assert_array_equal(k.prefilter_sos, stored[2, 1])
+        x, y = 1300.0, 2.5e6
+        a, b = (x - JL[0]) / (JL[1] - JL[0]), (y - K[1]) / (K[2] - K[1])
+        want = ((1 - a) * (1 - b) * stored[0, 1] + (1 - a) * b * stored[0, 2]
+                + a * (1 - b) * stored[1, 1] + a * b * stored[1, 2])  # fmt: skip
+        got = pf_sched.controller_at(loop, link_inertia=x, stiffness=y).prefilter_sos
+        np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-15)
+        # unit DC gain per section survives the interpolation: F(1) = 1
+        assert abs(np.prod(got[:, :3].sum(1) / got[:, 3:].sum(1)) - 1.0) < 1e-13
+        assert pf_sched.has_prefilter(loop)
+    assert pf_sched.n_prefilter_sections("velocity") == 2
+
+
+def test_track_applies_the_prefilter_before_the_error(pf_sched):
+    # independent reference: scipy's sosfilt of F on r (from rest), then of C on F r - y
+    rng = np.random.default_rng(3)
+    p = {"link_inertia": 1400.0, "stiffness": 2.3e6}
+    r = np.concatenate([np.zeros(5), np.ones(800), 0.3 * rng.standard_normal(800)])
+    y = 0.2 * rng.standard_normal(r.size)
+    for loop in ("velocity", "position"):
+        k = pf_sched.controller_at(loop, **p)
+        want = sig.sosfilt(k.sos, sig.sosfilt(k.prefilter_sos, r) - y)
+        run = LoopRunner(pf_sched, loop)
+        got = np.array([run.track(a, b, **p) for a, b in zip(r, y)])
+        np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-11 * np.abs(want).max())
+        # and the prefilter does shape the response: F r differs from r after the step
+        assert np.max(np.abs(sig.sosfilt(k.prefilter_sos, r) - r)) > 0.05
+
+
+def test_prefilter_starts_at_rest_for_the_current_reference(pf_sched):
+    # switched on at r = 0.7 (not zero): F r = r from the first sample, no bump
+    p = {"link_inertia": 1800.0, "stiffness": 1.9e6}
+    y = 0.1 * np.random.default_rng(5).standard_normal(300)
+    for loop in ("velocity", "position"):
+        with_f = LoopRunner(pf_sched, loop)
+        plain = LoopRunner(pf_sched, loop)
+        got = [with_f.track(0.7, v, **p) for v in y]
+        want = [plain.step(0.7 - v, **p) for v in y]
+        assert got == want  # the incremental sections pass a constant exactly
+        np.testing.assert_array_equal(with_f.prefilter_state, [[0.0, 0.0, 0.7]] * 2)
+        # reset(reference=...) fixes the rest point; from rest at 0 the step is filtered
+        with_f.reset(reference=0.0)
+        first = with_f.track(1.0, 0.0, **p)
+        k = pf_sched.controller_at(loop, **p)
+        assert first == pytest.approx(k.sos[:, 0].prod() * k.prefilter_sos[:, 0].prod(), rel=1e-12)
+
+
+def test_prefilter_bumpless_when_parameters_move_at_constant_reference(pf_sched):
+    # constant reference, parameters sweeping every sample: the prefilter output stays r exactly
+    n = 2000
+    jl = 928.2 + 1547.0 * (0.5 - 0.5 * np.cos(np.arange(n) / 150.0))
+    y = 0.05 * np.random.default_rng(6).standard_normal(n)
+    run = LoopRunner(pf_sched, "velocity")
+    plain = LoopRunner(pf_sched, "velocity")
+    for k in range(n):
+        p = {"link_inertia": float(jl[k]), "stiffness": 2.2e6}
+        assert run.track(-0.4, y[k], **p) == plain.step(-0.4 - y[k], **p)
+
+
+def test_prefilter_outside_the_anti_windup(pf_sched):
+    # a limited loop: the limit and the conditional integration act on C as before, on F r - y
+    p = {"link_inertia": 1500.0, "stiffness": 2e6}
+    rng = np.random.default_rng(8)
+    r = np.repeat(4.0 * rng.standard_normal(30), 100)
+    y = 0.5 * rng.standard_normal(r.size)
+    k = pf_sched.controller_at("velocity", **p)
+    rf = sig.sosfilt(k.prefilter_sos, r, zi=_sosfilt_rest(k.prefilter_sos, r[0]))[0]
+    run = LoopRunner(pf_sched, "velocity", limit=3.0)
+    ref = LoopRunner(pf_sched, "velocity", limit=3.0)
+    got, want, sat = [], [], []
+    for a, b, c in zip(r, y, rf):
+        got.append(run.track(a, b, **p))
+        want.append(ref.step(c - b, **p))
+        sat.append(run.saturated == ref.saturated)
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+    assert all(sat) and np.mean(np.abs(got) == 3.0) > 0.05
+
+
+def _sosfilt_rest(sos: np.ndarray, r0: float) -> np.ndarray:
+    """scipy's initial conditions of an sos cascade at rest for the constant input ``r0``."""
+    return sig.sosfilt_zi(sos) * r0
+
+
+def test_cascade_with_prefilters_equals_two_tracking_loops(pf_sched):
+    rng = np.random.default_rng(9)
+    cas = CascadeRunner(pf_sched, limit=math.inf)
+    lp = LoopRunner(pf_sched, "position")
+    lv = LoopRunner(pf_sched, "velocity")
+    for k in range(1000):
+        p = {"link_inertia": 1000.0 + k, "stiffness": 2e6 + 300.0 * k}
+        r = 1.0 if k > 10 else 0.0
+        th, w = rng.standard_normal(2) * [0.01, 0.1]
+        i = cas.step(r, th, w, **p)
+        v = lp.track(r, th, **p)
+        assert cas.velocity_reference == v
+        assert i == lv.track(v, w, **p)
+    assert cas.prefilter_state["position"].shape == (2, 3)
+
+
+def _poly_prefiltered() -> ScheduleTable:
+    # one discrete prefilter (Tustin of the velocity prefilter at a point) at all four vertices
+    t = _poly_table("multilinear in (link_inertia, stiffness)")
+    F = control.ss(sos_ss(discretize(_velocity_prefilter(1500.0, 2e6), TS), TS))
+    pf = {key: np.broadcast_to(np.asarray(getattr(F, key), float), (2, 2) + np.shape(getattr(F, key))).copy()
+          for key in "ABCD"}  # fmt: skip
+    t.velocity_prefilter_ss = pf
+    return t
+
+
+def test_polytopic_prefilter_runs_and_starts_at_rest():
+    t = _poly_prefiltered()
+    sched = Schedule.from_table(t)
+    assert sched.has_prefilter("velocity") and not sched.has_prefilter("position")
+    p = {"link_inertia": 1300.0, "stiffness": 2.1e6}
+    kc = sched.controller_at("velocity", **p)
+    Af, Bf, Cf, Df = kc.prefilter_ss
+    np.testing.assert_allclose(Af, t.velocity_prefilter_ss["A"][0, 0], rtol=1e-14, atol=1e-15)
+    rng = np.random.default_rng(10)
+    r = np.concatenate([np.zeros(3), np.ones(400)])
+    y = 0.1 * rng.standard_normal(r.size)
+    rf = control.forced_response(control.ss(Af, Bf, Cf, Df, TS), U=r).outputs
+    A, B, C, D = kc.ss
+    want = control.forced_response(control.ss(A, B, C, D, TS), U=rf - y).outputs
+    run = LoopRunner(sched, "velocity")
+    got = np.array([run.track(a, b, **p) for a, b in zip(r, y)])
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+    # switched on at a non-zero reference: at rest, F r = r
+    on = LoopRunner(sched, "velocity")
+    plain = LoopRunner(sched, "velocity")
+    for v in y[:50]:
+        assert on.track(0.8, v, **p) == pytest.approx(plain.step(0.8 - v, **p), rel=1e-12, abs=1e-12)
+    cas = CascadeRunner(sched, limit=math.inf)
+    lp, lv = LoopRunner(sched, "position"), LoopRunner(sched, "velocity")
+    for k in range(100):
+        i = cas.step(float(k > 5), 0.0, 0.0, **p)
+        assert i == pytest.approx(lv.track(lp.track(float(k > 5), 0.0, **p), 0.0, **p), rel=1e-12, abs=1e-12)

@@ -12,6 +12,9 @@
   meaningful (docs/schedule_table.md).
 * :func:`sos_stable` - the biquad stability triangle ``|a2| < 1``,
   ``|a1| < 1 + a2``.
+* :func:`prefilter_sections` - the sections of a reference prefilter as the
+  schedule table stores them: each with unit DC gain (so that interpolating
+  them keeps ``F(1) = 1``), padded with identity sections.
 
 Default sample time: 0.5 ms (:data:`DEFAULT_SAMPLE_TIME`).
 """
@@ -37,6 +40,7 @@ __all__ = [
     "sos_to_tf",
     "sos_stable",
     "sos_response",
+    "prefilter_sections",
     "IDENTITY_SECTION",
 ]
 
@@ -189,3 +193,52 @@ def sos_response(sos: np.ndarray, Ts: float, w: np.ndarray) -> np.ndarray:
     """Frequency response of an sos array at ``w`` [rad/s]."""
     _, h = sig.sosfreqz(np.asarray(sos, float), worN=np.asarray(w) * Ts)
     return h
+
+
+def prefilter_sections(
+    sos: np.ndarray, *, n_sections: int | None = None, dc_tolerance: float = 1e-6
+) -> np.ndarray:
+    """The sections of a discrete reference prefilter ``F``, each scaled to unit DC gain.
+
+    ``F`` must be stable (no pole on or outside the unit circle) with
+    ``F(1) = 1``.  Section ``k`` has the DC gain ``g_k = sum(b_k) / sum(a_k)``
+    (finite, since its poles are inside the unit circle, and non-zero, since the
+    product of the ``g_k`` is ``F(1) = 1``); its numerator is divided by ``g_k``.
+    The product of the ``1 / g_k`` is ``1 / F(1)``, so the transfer function is
+    ``F / F(1)``: the same filter, with the rounding of ``F(1)`` removed.  A
+    convex combination of unit-DC sections has unit DC gain again, which is why
+    the schedule table stores prefilters this way.
+
+    Parameters
+    ----------
+    sos : ndarray (n, 6)
+        scipy ``sos`` layout; ``a0`` is normalised to 1.
+    n_sections : int, optional
+        Pad with identity sections ``[1, 0, 0, 1, 0, 0]`` to this count.
+    dc_tolerance : float
+        Largest accepted ``|F(1) - 1|``.
+
+    Raises
+    ------
+    LpvHinfError
+        When ``F`` is not stable, ``|F(1) - 1|`` exceeds ``dc_tolerance``, or it
+        needs more than ``n_sections`` sections.
+    """
+    out = np.array(sos, dtype=float, ndmin=2)
+    if out.ndim != 2 or out.shape[1] != 6 or out.shape[0] < 1:
+        raise LpvHinfError(f"prefilter sections must have shape (n, 6), got {np.shape(sos)}")
+    if not np.all(np.isfinite(out)) or np.any(out[:, 3] == 0):
+        raise LpvHinfError("prefilter sections must be finite with a0 != 0")
+    out = out / out[:, 3:4]
+    if not sos_stable(out, allow_integrator=False):
+        raise LpvHinfError("the prefilter is not stable (a pole on or outside the unit circle)")
+    g = out[:, :3].sum(axis=1) / out[:, 3:].sum(axis=1)
+    dc = float(np.prod(g))
+    if not abs(dc - 1.0) <= dc_tolerance:
+        raise LpvHinfError(f"the prefilter's DC gain F(1) = {dc:.12g} must be 1 (a prefilter has F(0) = 1)")
+    out[:, :3] /= g[:, None]
+    if n_sections is not None:
+        if out.shape[0] > n_sections:
+            raise LpvHinfError(f"the prefilter needs {out.shape[0]} sections, only {n_sections} allowed")
+        out = np.vstack([out, np.repeat(IDENTITY_SECTION[None, :], n_sections - out.shape[0], axis=0)])
+    return out

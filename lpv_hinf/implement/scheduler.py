@@ -12,6 +12,28 @@ real-time use is described in ``docs/runtime.md``.
 * :class:`CascadeRunner` - the position loop around the velocity loop, the current
   command limited by the drive's current limit.
 
+Two degrees of freedom
+----------------------
+Both loops apply ``u = C (F r - y)``: the reference goes through the loop's
+prefilter ``F`` (format version 2: ``/<loop>/prefilter_sos``, gridded, or
+``/<loop>/prefilter_ss``, polytopic; ``F = 1`` when a table has none) before the
+error is formed.  In the cascade the position controller's output is the
+velocity loop's reference and passes through the velocity prefilter.  The
+prefilter coefficients are interpolated exactly like the controller's.  A gridded
+prefilter section (unit DC gain, ``b0 + b1 + b2 = 1 + a1 + a2``) runs in
+*incremental* form: ``F_k = 1 + (1 - z^-1) H_k`` with ``H_k = (c0 + c1 z^-1) /
+(1 + a1 z^-1 + a2 z^-2)``, ``c0 = b0 - 1``, ``c1 = b0 + b1 - 1 - a1``, i.e. the
+section outputs ``x + H_k (x - x_prev)``.  At a constant reference its states go
+to zero whatever the coefficients, so a parameter change at a constant reference
+moves nothing (bumpless) and the DC gain is exactly one.  When a runner starts
+(after construction or :meth:`LoopRunner.reset`) the prefilter is put at its
+steady state for the first reference it sees (or for the reference given to
+``reset``), so switching a runner on while the reference is not zero makes no
+bump either.  The prefilter sits outside the loop: its state always updates,
+anti-windup (below) concerns the controller ``C`` only.  A loop whose prefilter is
+the identity at every grid point (or vertex) skips it entirely: its arithmetic is
+that of a table without prefilters, bit for bit.
+
 Interpolation rule (gridded tables)
 -----------------------------------
 Multilinear interpolation of the SOS *coefficients* over the grid cell that holds
@@ -85,7 +107,14 @@ import numpy as np
 
 from ..errors import LpvHinfError
 from ..model.axis import _POSITIVE, PHYSICAL_NAMES
-from .table import LOOPS, ScheduleTable, read_table, validate_table
+from .table import (
+    LOOPS,
+    ScheduleTable,
+    identity_prefilter_sos,
+    identity_prefilter_ss,
+    read_table,
+    validate_table,
+)
 
 __all__ = ["Schedule", "ScheduledController", "LoopRunner", "CascadeRunner", "parse_vertex_coordinates"]
 
@@ -172,6 +201,12 @@ class ScheduledController:
         Grid (vertex) indices of the ``2**n_axes`` corners, axis 0 most significant.
     weights : ndarray (2**n_axes,)
         Multilinear weight of each corner (sum 1).
+    prefilter_sos : ndarray (n_prefilter_sections, 6) or None
+        Gridded tables: the interpolated reference prefilter ``F`` of the loop
+        (identity sections when the table has none), interpolated like ``sos``.
+    prefilter_ss : tuple (A, B, C, D) of ndarray or None
+        Polytopic tables: ``F`` combined from the vertex prefilters with the
+        controller's weights (``A`` is ``(0, 0)`` and ``D = 1`` when there is none).
     """
 
     loop: str
@@ -183,6 +218,8 @@ class ScheduledController:
     cell: tuple[int, ...] = ()
     corners: tuple[tuple[int, ...], ...] = ()
     weights: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    prefilter_sos: np.ndarray | None = None
+    prefilter_ss: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 def _bad_loop(loop: Any) -> LpvHinfError:
@@ -270,7 +307,32 @@ class Schedule:
             sos[..., 3] = np.where(ok[..., None], 1.0, 0.0)
             flat[loop] = sos.reshape(int(np.prod(shape)), ns * 6)
         self._node_sos = {loop: flat[loop].reshape(shape + (self._n_sections[loop], 6)) for loop in LOOPS}
-        flat = {"both": np.hstack([flat["velocity"], flat["position"]])}
+        # the prefilters: normalised like the sections; a loop whose prefilter is the identity at
+        # every ok point is left out of the coefficient blocks (and skipped by the runners)
+        self._n_pf_sections: dict[str, int] = {}
+        self._has_prefilter: dict[str, bool] = {}
+        self._node_prefilter_sos: dict[str, np.ndarray] = {}
+        parts = [flat["velocity"], flat["position"]]
+        self._offset = {"velocity": 0, "position": 6 * self._n_sections["velocity"]}
+        width = 6 * (self._n_sections["velocity"] + self._n_sections["position"])
+        for loop in LOOPS:
+            raw = getattr(t, f"{loop}_prefilter_sos")
+            pf = identity_prefilter_sos(shape) if raw is None else np.array(raw, dtype=np.float64)
+            ns = pf.shape[-2]
+            pf[~ok] = 0.0
+            a0 = pf[..., 3:4]
+            pf = np.where(ok[..., None, None], pf / np.where(a0 == 0.0, 1.0, a0), 0.0)
+            pf[..., 3] = np.where(ok[..., None], 1.0, 0.0)
+            self._n_pf_sections[loop] = ns
+            self._node_prefilter_sos[loop] = pf
+            ident = np.broadcast_to(identity_prefilter_sos((), ns), pf.shape)
+            has = bool(np.any((pf != ident)[ok]))
+            self._has_prefilter[loop] = has
+            if has:
+                self._offset[f"{loop}_prefilter"] = width
+                parts.append(pf.reshape(int(np.prod(shape)), ns * 6))
+                width += 6 * ns
+        flat = {"both": np.hstack(parts)}
         # cells: lower-corner index per axis in range(max(n_k - 1, 1))
         cells_shape = tuple(max(s - 1, 1) for s in shape)
         self._cells_shape = cells_shape
@@ -298,7 +360,6 @@ class Schedule:
         # per cell: (n_coefficients, n_corners), so that coefficients = block @ weights;
         # velocity coefficients first, then position (offset 6 * n_sections["velocity"])
         both_t = np.ascontiguousarray(flat["both"].T)
-        self._offset = {"velocity": 0, "position": 6 * self._n_sections["velocity"]}
         if n_cells * self._n_corners * both_t.shape[0] * 8 <= _BLOCK_BYTES:
             self._blocks: Any = [np.ascontiguousarray(both_t[:, corner_flat[i]]) for i in range(n_cells)]
         else:  # very large grids: gather the corners at every lookup instead
@@ -324,12 +385,22 @@ class Schedule:
             # one row per vertex (C order of the (2,)*n leading shape = corner order)
             stacked = np.hstack([m.reshape(self._n_corners, -1) for m in mats])
             self._poly[loop] = (np.ascontiguousarray(stacked), (nx, nu, ny))
+        self._has_prefilter = {}
+        for loop in LOOPS:
+            pf = getattr(t, f"{loop}_prefilter_ss") or identity_prefilter_ss(self._n_axes)
+            mats = [np.asarray(pf[k], dtype=np.float64) for k in ("A", "B", "C", "D")]
+            nf = mats[0].shape[-1]
+            stacked = np.hstack([m.reshape(self._n_corners, -1) for m in mats])
+            self._poly[f"{loop}_prefilter"] = (np.ascontiguousarray(stacked), (nf, 1, 1))
+            # no state: the static gain, 1 by the table's DC-gain rule
+            self._has_prefilter[loop] = nf > 0
         lo = [a[0] for a in self._ax]
         hi = [a[-1] for a in self._ax]
         self._poly_lo = lo
         self._poly_hi = hi
         # ok[loop] has no meaning for the vertex controllers; /status is not consulted
         self._n_sections = {}
+        self._n_pf_sections = {}
 
     # ------------------------------------------------------------------ properties
     @property
@@ -360,6 +431,31 @@ class Schedule:
         if self.method != "gridded":
             raise LpvHinfError("a polytopic schedule has state-space controllers, not sections")
         return self._n_sections[loop]
+
+    def has_prefilter(self, loop: str) -> bool:
+        """Whether ``loop`` has a reference prefilter other than ``F = 1`` anywhere."""
+        if loop not in LOOPS:
+            raise _bad_loop(loop)
+        return self._has_prefilter[loop]
+
+    def n_prefilter_sections(self, loop: str) -> int:
+        """Number of prefilter sections of ``loop`` in the table (gridded tables)."""
+        if loop not in LOOPS:
+            raise _bad_loop(loop)
+        if self.method != "gridded":
+            raise LpvHinfError("a polytopic schedule has state-space prefilters, not sections")
+        return self._n_pf_sections[loop]
+
+    def n_prefilter_states(self, loop: str) -> int:
+        """Number of prefilter states of ``loop`` in the runners: ``3 n_sections`` (incremental
+        sections: two filter states and the previous input) or ``nf``; 0 without a prefilter."""
+        if loop not in LOOPS:
+            raise _bad_loop(loop)
+        if not self._has_prefilter[loop]:
+            return 0
+        if self.method == "gridded":
+            return 3 * self._n_pf_sections[loop]
+        return self._poly[f"{loop}_prefilter"][1][0]
 
     def n_states(self, loop: str) -> int:
         """Number of controller states of ``loop``: ``2 n_sections`` or ``nx``."""
@@ -543,8 +639,9 @@ class Schedule:
         Returns
         -------
         ScheduledController
-            ``.sos`` (gridded) or ``.ss`` (polytopic), the clamping flags, the cell,
-            corners and weights.
+            ``.sos`` (gridded) or ``.ss`` (polytopic), the prefilter
+            ``.prefilter_sos`` (gridded) or ``.prefilter_ss`` (polytopic), the
+            clamping flags, the cell, corners and weights.
 
         Raises
         ------
@@ -562,9 +659,16 @@ class Schedule:
             if self._failed_corners[cell_id]:
                 self._check_failed(cell_id, w, vals)
             off = self._offset[loop]
-            coefs = self._blocks[cell_id].dot(np.array(w))[off : off + 6 * self._n_sections[loop]]
-            coefs = coefs.reshape(-1, 6)
+            every = self._blocks[cell_id].dot(np.array(w))
+            coefs = every[off : off + 6 * self._n_sections[loop]].reshape(-1, 6)
             coefs[:, 3] = 1.0  # sum of the weights, 1 up to rounding; a0 is 1 by definition
+            nf = self._n_pf_sections[loop]
+            if self._has_prefilter[loop]:
+                po = self._offset[f"{loop}_prefilter"]
+                pf = every[po : po + 6 * nf].reshape(-1, 6)
+                pf[:, 3] = 1.0
+            else:
+                pf = identity_prefilter_sos((), nf)
             cell = tuple(int(i) for i in np.unravel_index(cell_id, self._cells_shape))
             corners = tuple(
                 tuple(min(i + b, s - 1) for i, b, s in zip(cell, bits, self._shape)) for bits in self._bits
@@ -579,9 +683,11 @@ class Schedule:
                 cell=cell,
                 corners=corners,
                 weights=np.array(w),
+                prefilter_sos=pf,
             )
         w, clamped, used = self._locate_poly(vals)
         mats = self._poly_matrices(loop, w)
+        pf_mats = self._poly_matrices(f"{loop}_prefilter", w)
         return ScheduledController(
             loop=loop,
             sample_time=self.sample_time,
@@ -592,6 +698,7 @@ class Schedule:
             cell=(0,) * n,
             corners=tuple(self._bits),
             weights=np.array(w),
+            prefilter_ss=tuple(m.copy() for m in pf_mats),
         )
 
     def __repr__(self) -> str:
@@ -633,6 +740,43 @@ def _sos_free(c: list[float], off: int, s: list[float]) -> float:
         v = c[j] * v + s[k]
         j += 6
     return v
+
+
+def _pf_run(c: list[float], off: int, s: list[float], x: float) -> tuple[float, list[float]]:
+    """One sample of a unit-DC prefilter cascade in incremental form: output and next state.
+
+    Per section (coefficients ``b0 b1 b2 1 a1 a2`` at ``c[j:]``, states ``s1, s2,
+    x_prev``): ``d = x - x_prev``, ``h = c0 d + s1``, ``s1' = c1 d - a1 h + s2``,
+    ``s2' = -a2 h``, ``x_prev' = x``, output ``x + h``, with ``c0 = b0 - 1`` and
+    ``c1 = b0 + b1 - 1 - a1``: the section ``F_k = 1 + (1 - z^-1) H_k``.
+    """
+    ns: list[float] = []
+    app = ns.append
+    j = off
+    for k in range(0, len(s), 3):
+        b0 = c[j]
+        a1 = c[j + 4]
+        d = x - s[k + 2]
+        h = (b0 - 1.0) * d + s[k]
+        app((b0 + c[j + 1] - 1.0 - a1) * d - a1 * h + s[k + 1])
+        app(-c[j + 5] * h)
+        app(x)
+        x = x + h
+        j += 6
+    return x, ns
+
+
+def _pf_steady(n_sections: int, r: float) -> list[float]:
+    """Incremental prefilter state at rest for the constant input ``r`` (every section passes ``r``)."""
+    return [0.0, 0.0, float(r)] * n_sections
+
+
+def _ss_steady(A: np.ndarray, B: np.ndarray, r: float) -> np.ndarray:
+    """State-space prefilter state at rest for the constant input ``r``: ``(I - A)^-1 B r``."""
+    n = A.shape[0]
+    if n == 0:
+        return np.zeros(0)
+    return np.linalg.solve(np.eye(n) - A, B[:, 0] * float(r))
 
 
 def _corner_weights(ts: list[float]) -> list[float]:
@@ -694,6 +838,10 @@ class LoopRunner:
     states are kept when they change (bumpless: the internal states are
     continuous, only the coefficients move).  Polytopic tables: the interpolated
     state-space controller ``x[k+1] = A x + B e``, ``u = C x + D e``.
+
+    :meth:`track` applies the whole control law ``u = C (F r - y)`` with the
+    loop's prefilter ``F``; :meth:`step` runs ``C`` alone on an error the caller
+    has formed (no prefilter).
     """
 
     def __init__(
@@ -711,13 +859,27 @@ class LoopRunner:
         self._last_vals: list[float] | None = None
         self._last_coefs: Any = None
         self._off = schedule._offset[loop] if self._gridded else 0
+        self._has_pf = schedule.has_prefilter(loop)
+        self._pf_off = schedule._offset.get(f"{loop}_prefilter", 0) if self._gridded else 0
+        self._pf_key = f"{loop}_prefilter"
         self.reset()
 
-    def reset(self) -> None:
-        """Zero the controller state (and the saturation flag)."""
+    def reset(self, reference: float | None = None) -> None:
+        """Zero the controller state (and the saturation flag); restart the prefilter.
+
+        Parameters
+        ----------
+        reference : float, optional
+            The reference the prefilter is at rest for when the runner starts
+            (bumpless switch-on).  Default: the reference of the first
+            :meth:`track` call, so that the prefilter output starts at that
+            reference (use ``reset(reference=0.0)`` for a step response from rest).
+        """
         n = self.schedule.n_states(self.loop)
         self._s: Any = [0.0] * n if self._gridded else np.zeros(n)
         self.saturated = False
+        self._sf: Any = None  # the prefilter state, set at the first track() call
+        self._pf_start = None if reference is None else float(reference)
 
     @property
     def state(self) -> np.ndarray:
@@ -733,18 +895,37 @@ class LoopRunner:
         self._s = v.tolist() if self._gridded else v.copy()
 
     @property
+    def prefilter_state(self) -> np.ndarray | None:
+        """Copy of the prefilter state, ``None`` before the first :meth:`track` call or
+        without a prefilter: ``(n_sections, 3)`` incremental states ``(s1, s2, x_prev)``
+        (gridded) or ``(nf,)`` (polytopic)."""
+        if self._sf is None:
+            return None
+        s = np.array(self._sf, dtype=np.float64)
+        return s.reshape(-1, 3) if self._gridded else s
+
+    @property
     def clamped(self) -> dict[str, bool]:
         """Clamping flags of the last call's parameters."""
         return dict(zip(self.schedule.parameter_names, self._clamped))
 
+    def _coefs(self, vals: list[float]) -> list[float]:
+        if vals == self._last_vals:
+            return self._last_coefs
+        coefs, self._clamped = self.schedule._gridded_coefs(vals)
+        self._last_vals = vals
+        self._last_coefs = coefs
+        return coefs
+
     def step(self, error: float, **params: float) -> float:
-        """Run one sample.
+        """Run one sample of the controller ``C`` on an error formed by the caller.
 
         Parameters
         ----------
         error : float
             Controller input (velocity loop: velocity error [rad/s]; position
-            loop: position error [rad]).
+            loop: position error [rad]).  No prefilter is applied: use
+            :meth:`track` for ``u = C (F r - y)``.
         **params : float
             Every scheduling parameter by name.
 
@@ -758,36 +939,78 @@ class LoopRunner:
         LpvHinfError
             Bad parameters or a failed grid point in the cell (state untouched).
         """
-        sch = self.schedule
-        vals = sch._values(params)
-        x = float(error)
-        lim = self.limit
+        vals = self.schedule._values(params)
         if self._gridded:
-            if vals == self._last_vals:
-                coefs = self._last_coefs
+            return self._feedback_sos(self._coefs(vals), float(error))
+        w, self._clamped, _ = self.schedule._locate_poly(vals)
+        return self._feedback_ss(w, float(error))
+
+    def track(self, reference: float, measurement: float, **params: float) -> float:
+        """Run one sample of ``u = C (F r - y)``.
+
+        Parameters
+        ----------
+        reference : float
+            The loop's reference ``r`` (velocity loop: [rad/s]; position loop: [rad]).
+        measurement : float
+            The measured output ``y`` (motor velocity or motor position).
+        **params : float
+            Every scheduling parameter by name.
+
+        Returns
+        -------
+        float
+            Controller output, limited to ``±limit`` when a limit is set.  With
+            ``F = 1`` this is ``step(reference - measurement)``, bit for bit.
+
+        Raises
+        ------
+        LpvHinfError
+            Bad parameters or a failed grid point in the cell (states untouched).
+        """
+        vals = self.schedule._values(params)
+        r = float(reference)
+        if self._gridded:
+            coefs = self._coefs(vals)
+            if self._has_pf:
+                if self._sf is None:
+                    start = r if self._pf_start is None else self._pf_start
+                    self._sf = _pf_steady(self.schedule._n_pf_sections[self.loop], start)
+                r, self._sf = _pf_run(coefs, self._pf_off, self._sf, r)
+            return self._feedback_sos(coefs, r - float(measurement))
+        w, self._clamped, _ = self.schedule._locate_poly(vals)
+        if self._has_pf:
+            A, B, C, D = self.schedule._poly_matrices(self._pf_key, w)
+            if self._sf is None:
+                self._sf = _ss_steady(A, B, r if self._pf_start is None else self._pf_start)
+            xf = self._sf
+            self._sf = A @ xf + B[:, 0] * r
+            r = float(C[0] @ xf + D[0, 0] * r)
+        return self._feedback_ss(w, r - float(measurement))
+
+    def _feedback_sos(self, coefs: list[float], x: float) -> float:
+        lim = self.limit
+        s = self._s
+        off = self._off
+        u, ns = _sos_run(coefs, off, s, x)
+        if lim is not None and (u > lim or u < -lim):
+            self.saturated = True
+            if u > lim:
+                out = lim
+                hold = self.anti_windup and _sos_free(coefs, off, ns) > _sos_free(coefs, off, s)
             else:
-                coefs, self._clamped = sch._gridded_coefs(vals)
-                self._last_vals = vals
-                self._last_coefs = coefs
-            s = self._s
-            off = self._off
-            u, ns = _sos_run(coefs, off, s, x)
-            if lim is not None and (u > lim or u < -lim):
-                self.saturated = True
-                if u > lim:
-                    out = lim
-                    hold = self.anti_windup and _sos_free(coefs, off, ns) > _sos_free(coefs, off, s)
-                else:
-                    out = -lim
-                    hold = self.anti_windup and _sos_free(coefs, off, ns) < _sos_free(coefs, off, s)
-                if not hold:
-                    self._s = ns
-                return out
-            self.saturated = False
-            self._s = ns
-            return u
-        w, self._clamped, _ = sch._locate_poly(vals)
-        A, B, C, D = sch._poly_matrices(self.loop, w)
+                out = -lim
+                hold = self.anti_windup and _sos_free(coefs, off, ns) < _sos_free(coefs, off, s)
+            if not hold:
+                self._s = ns
+            return out
+        self.saturated = False
+        self._s = ns
+        return u
+
+    def _feedback_ss(self, w: list[float], x: float) -> float:
+        lim = self.limit
+        A, B, C, D = self.schedule._poly_matrices(self.loop, w)
         xs = self._s
         u = float(C[0] @ xs + D[0, 0] * x)
         nxs = A @ xs + B[:, 0] * x
@@ -818,10 +1041,11 @@ class CascadeRunner:
 
     Notes
     -----
-    ``step`` computes ``v_ref = K_position(position_ref - motor_position)`` and
-    ``current = sat(K_velocity(v_ref - motor_velocity))``; both loops are
-    interpolated at the same parameters (one lookup).  ``v_ref`` of the last
-    call is kept in :attr:`velocity_reference`.
+    ``step`` computes ``v_ref = K_position(F_position(position_ref) - motor_position)``
+    and ``current = sat(K_velocity(F_velocity(v_ref) - motor_velocity))``; both
+    loops are interpolated at the same parameters (one lookup).  ``v_ref`` of the
+    last call (the position controller's output, before the velocity prefilter)
+    is kept in :attr:`velocity_reference`.
     """
 
     def __init__(self, schedule: Schedule, *, limit: float | None = None, anti_windup: bool = True) -> None:
@@ -830,6 +1054,12 @@ class CascadeRunner:
         self.anti_windup = bool(anti_windup)
         self._gridded = schedule.method == "gridded"
         self._off = schedule._offset["position"] if self._gridded else 0
+        self._pf = (schedule.has_prefilter("velocity"), schedule.has_prefilter("position"))
+        self._pf_off = (
+            (schedule._offset.get("velocity_prefilter", 0), schedule._offset.get("position_prefilter", 0))
+            if self._gridded
+            else (0, 0)
+        )
         self._last_vals: list[float] | None = None
         self._last_coefs: Any = None
         self.saturated = False
@@ -837,8 +1067,17 @@ class CascadeRunner:
         self._clamped: tuple[bool, ...] = (False,) * len(schedule.parameter_names)
         self.reset()
 
-    def reset(self) -> None:
-        """Zero both controller states."""
+    def reset(self, position_reference: float | None = None, velocity_reference: float | None = None) -> None:
+        """Zero both controller states; restart both prefilters.
+
+        Parameters
+        ----------
+        position_reference, velocity_reference : float, optional
+            The references the position and velocity prefilters are at rest for
+            when the runner starts (bumpless switch-on).  Default: the first
+            step's position reference and the first velocity reference the
+            position loop computes.
+        """
         nv = self.schedule.n_states("velocity")
         npos = self.schedule.n_states("position")
         if self._gridded:
@@ -847,6 +1086,12 @@ class CascadeRunner:
         else:
             self._sv = np.zeros(nv)
             self._sp = np.zeros(npos)
+        self._sfv: Any = None
+        self._sfp: Any = None
+        self._pf_start = (
+            None if velocity_reference is None else float(velocity_reference),
+            None if position_reference is None else float(position_reference),
+        )
         self.saturated = False
         self.velocity_reference = 0.0
 
@@ -857,6 +1102,15 @@ class CascadeRunner:
         return {
             "velocity": np.array(self._sv, dtype=np.float64).reshape(shape),
             "position": np.array(self._sp, dtype=np.float64).reshape(shape),
+        }
+
+    @property
+    def prefilter_state(self) -> dict[str, np.ndarray | None]:
+        """Copies of the prefilter states (see :attr:`LoopRunner.prefilter_state`)."""
+        shape = (-1, 3) if self._gridded else (-1,)
+        return {
+            name: None if s is None else np.array(s, dtype=np.float64).reshape(shape)
+            for name, s in (("velocity", self._sfv), ("position", self._sfp))
         }
 
     @property
@@ -891,6 +1145,7 @@ class CascadeRunner:
         sch = self.schedule
         vals = sch._values(params)
         lim = self.limit
+        pf_v, pf_p = self._pf
         if self._gridded:
             if vals == self._last_vals:
                 c = self._last_coefs
@@ -901,8 +1156,20 @@ class CascadeRunner:
             sp = self._sp
             sv = self._sv
             off = self._off
-            vref, nsp = _sos_run(c, off, sp, float(position_ref) - float(motor_position))
-            u, nsv = _sos_run(c, 0, sv, vref - float(motor_velocity))
+            rp = float(position_ref)
+            if pf_p:
+                if self._sfp is None:
+                    start = self._pf_start[1]
+                    self._sfp = _pf_steady(sch._n_pf_sections["position"], rp if start is None else start)
+                rp, self._sfp = _pf_run(c, self._pf_off[1], self._sfp, rp)
+            vref, nsp = _sos_run(c, off, sp, rp - float(motor_position))
+            rv = vref
+            if pf_v:
+                if self._sfv is None:
+                    start = self._pf_start[0]
+                    self._sfv = _pf_steady(sch._n_pf_sections["velocity"], vref if start is None else start)
+                rv, self._sfv = _pf_run(c, self._pf_off[0], self._sfv, vref)
+            u, nsv = _sos_run(c, 0, sv, rv - float(motor_velocity))
             self.velocity_reference = vref
             if lim is not None and (u > lim or u < -lim):
                 self.saturated = True
@@ -927,10 +1194,28 @@ class CascadeRunner:
         Av, Bv, Cv, Dv = sch._poly_matrices("velocity", w)
         xp = self._sp
         xv = self._sv
-        ep = float(position_ref) - float(motor_position)
+        rp = float(position_ref)
+        if pf_p:
+            Af, Bf, Cf, Df = sch._poly_matrices("position_prefilter", w)
+            if self._sfp is None:
+                start = self._pf_start[1]
+                self._sfp = _ss_steady(Af, Bf, rp if start is None else start)
+            xf = self._sfp
+            self._sfp = Af @ xf + Bf[:, 0] * rp
+            rp = float(Cf[0] @ xf + Df[0, 0] * rp)
+        ep = rp - float(motor_position)
         vref = float(Cp[0] @ xp + Dp[0, 0] * ep)
         nxp = Ap @ xp + Bp[:, 0] * ep
-        ev = vref - float(motor_velocity)
+        rv = vref
+        if pf_v:
+            Af, Bf, Cf, Df = sch._poly_matrices("velocity_prefilter", w)
+            if self._sfv is None:
+                start = self._pf_start[0]
+                self._sfv = _ss_steady(Af, Bf, vref if start is None else start)
+            xf = self._sfv
+            self._sfv = Af @ xf + Bf[:, 0] * vref
+            rv = float(Cf[0] @ xf + Df[0, 0] * vref)
+        ev = rv - float(motor_velocity)
         u = float(Cv[0] @ xv + Dv[0, 0] * ev)
         nxv = Av @ xv + Bv[:, 0] * ev
         self.velocity_reference = vref
