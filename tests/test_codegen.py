@@ -8,12 +8,15 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import control
 import numpy as np
 import pytest
 import scipy.signal as sig
 
+from lpv_hinf.analysis.baseline import setpoint_prefilter
 from lpv_hinf.errors import LpvHinfError
 from lpv_hinf.implement.codegen import export_c
+from lpv_hinf.implement.discrete import discretize, prefilter_sections
 from lpv_hinf.implement.scheduler import CascadeRunner, LoopRunner, Schedule
 from lpv_hinf.implement.table import ScheduleTable, write_table
 
@@ -39,8 +42,13 @@ def tustin(num: list[float], den: list[float]) -> np.ndarray:
     return np.concatenate([b / a[0], a / a[0]])
 
 
-def make_table(*, failed=(), n: int = 6) -> ScheduleTable:
-    """6 + 6 sections per point; a PI with a small stable pole in the velocity loop."""
+def make_table(*, failed=(), n: int = 6, prefilters: bool = False) -> ScheduleTable:
+    """6 + 6 sections per point; a PI with a small stable pole in the velocity loop.
+
+    ``prefilters``: the velocity loop gets the setpoint-weight prefilter of a PI,
+    ``(b s + ki) / (s + ki)``, times a damped second-order lag, the position loop a
+    first-order lag, all moving with the grid point (Tustin, unit-DC sections).
+    """
     shape = (JL.size, K.size)
     vel = np.zeros(shape + (n, 6))
     pos = np.zeros(shape + (n, 6))
@@ -62,10 +70,21 @@ def make_table(*, failed=(), n: int = 6) -> ScheduleTable:
         reason[p] = "LMI infeasible"
     plant: dict = dict(FIXED, current_limit=20.0)
     plant["link_inertia"], plant["stiffness"] = np.meshgrid(JL, K, indexing="ij")
+    vpf = ppf = None
+    if prefilters:
+        vpf, ppf = np.zeros(shape + (2, 6)), np.zeros(shape + (1, 6))
+        for i, j in np.ndindex(*shape):
+            wn = 120.0 + 40.0 * K[j] / 1e6
+            F = setpoint_prefilter(15.0 + 0.01 * JL[i], 0.4) * control.tf([wn * wn], [1, 1.6 * wn, wn * wn])
+            vpf[i, j] = prefilter_sections(discretize(F, TS))
+            ppf[i, j] = prefilter_sections(discretize(control.tf([1.0], [0.02 + 1e-5 * JL[i], 1.0]), TS))
+        vpf[status == 1] = np.nan
+        ppf[status == 1] = np.nan
     return ScheduleTable.gridded(
         sample_time=TS, parameter_names=("link_inertia", "stiffness"),
         axes={"link_inertia": JL, "stiffness": K}, plant=plant,
         velocity_sos=vel, position_sos=pos, status=status, status_reason=reason.astype(str),
+        velocity_prefilter_sos=vpf, position_prefilter_sos=ppf,
     )  # fmt: skip
 
 
@@ -74,6 +93,9 @@ def make_table(*, failed=(), n: int = 6) -> ScheduleTable:
 #       (current, velocity_reference, return code, saturated); prints ns per step.
 #   loop IN OUT LIMIT: IN = n, then n rows (error, p0, p1); OUT = n rows (output, rc).
 #   lookup IN OUT: IN = n, then n rows (p0, p1); OUT = n rows (rc, vel sos..., pos sos...).
+#   track IN OUT LIMIT: IN = n, then n rows (reference, measurement, p0, p1); OUT = n rows
+#       (output, rc): the velocity loop with its prefilter, at rest for the first reference.
+#   pflookup IN OUT: IN = n, then n rows (p0, p1); OUT = n rows (rc, vel pf sos..., pos pf sos...).
 MAIN_C = r"""
 #include <stdio.h>
 #include <stdlib.h>
@@ -84,6 +106,8 @@ MAIN_C = r"""
 #define NA UNAME_N_AXES
 #define NV UNAME_VEL_N_SECTIONS
 #define NP UNAME_POS_N_SECTIONS
+#define VFD UNAME_VEL_PF_DIM
+#define PFD UNAME_POS_PF_DIM
 
 static double *read_file(const char *path, long *n, int width)
 {
@@ -154,6 +178,37 @@ int main(int argc, char **argv)
             out[2 * k + 1] = rc;
         }
         write_file(argv[3], out, 2 * n);
+        return 0;
+    }
+    if (strcmp(argv[1], "track") == 0) {
+        int width = 2 + NA;
+        double *in = read_file(argv[2], &n, width), *out = malloc(sizeof(double) * 2 * n);
+        double state[NV][2], pf[VFD][3];
+        double limit = atof(argv[4]);
+        memset(state, 0, sizeof state);
+        NAME_prefilter_rest(pf, VFD, in[0]);
+        for (k = 0; k < n; ++k) {
+            const double *r = in + k * width;
+            double y = 0.0;
+            int sat;
+            int rc = NAME_loop_track(UNAME_VELOCITY, state, pf, r[0], r[1], r + 2, limit, 1, &y, &sat);
+            out[2 * k] = y;
+            out[2 * k + 1] = rc;
+        }
+        write_file(argv[3], out, 2 * n);
+        return 0;
+    }
+    if (strcmp(argv[1], "pflookup") == 0) {
+        int width = 1 + 6 * (VFD + PFD);
+        double *in = read_file(argv[2], &n, NA), *out = malloc(sizeof(double) * width * n);
+        for (k = 0; k < n; ++k) {
+            double vel[VFD][6], pos[PFD][6];
+            int rc = NAME_lookup_prefilters(in + k * NA, vel, pos, NULL);
+            out[k * width] = rc;
+            memcpy(out + k * width + 1, vel, sizeof vel);
+            memcpy(out + k * width + 1 + 6 * VFD, pos, sizeof pos);
+        }
+        write_file(argv[3], out, width * n);
         return 0;
     }
     if (strcmp(argv[1], "lookup") == 0) {
@@ -248,6 +303,64 @@ def test_c_cascade_matches_python_sample_by_sample(tmp_path, sched):
     jl, st = rows[:, 3], rows[:, 4]
     outside = (jl < JL[0]) | (jl > JL[-1]) | (st < K[0]) | (st > K[-1])
     np.testing.assert_array_equal(out[:, 2], outside.astype(float))
+
+
+@needs_cc
+def test_c_cascade_with_prefilters_matches_python(tmp_path):
+    # the same stimulus with non-trivial reference prefilters in both loops
+    sched = Schedule.from_table(make_table(prefilters=True))
+    assert sched.has_prefilter("velocity") and sched.has_prefilter("position")
+    exe = build(sched, tmp_path)
+    assert "_VEL_PF_N_SECTIONS 2" in (tmp_path / "lpv_schedule.h").read_text()
+    n = 20000
+    rows = stimulus(n, np.random.default_rng(0))
+    out, _ = run_driver(exe, "cascade", rows, tmp_path, 4, "1")
+    run = CascadeRunner(sched)
+    plain = CascadeRunner(Schedule.from_table(make_table()))  # the same controllers, F = 1
+    py, vref, sat, ref_only = np.empty(n), np.empty(n), np.empty(n, bool), np.empty(n)
+    for k, (r, th, w, jl, st) in enumerate(rows):
+        py[k] = run.step(r, th, w, link_inertia=jl, stiffness=st)
+        vref[k] = run.velocity_reference
+        sat[k] = run.saturated
+        ref_only[k] = plain.step(r, th, w, link_inertia=jl, stiffness=st)
+    err = np.abs(out[:, 0] - py) / np.maximum(np.abs(py), 1.0)
+    err_v = np.abs(out[:, 1] - vref) / np.maximum(np.abs(vref), 1.0)
+    print(f"\nC vs Python cascade with prefilters over {n} samples: max rel error current {err.max():.3e}, "
+          f"v_ref {err_v.max():.3e}; saturated {sat.mean():.1%}; largest effect of F on the current "
+          f"{np.abs(py - ref_only).max():.3g} A")  # fmt: skip
+    assert err.max() <= 1e-9 and err_v.max() <= 1e-9
+    np.testing.assert_array_equal(out[:, 3].astype(bool), sat)
+    assert np.abs(py - ref_only).max() > 1.0  # the prefilters did change the commands
+    assert 0.01 < sat.mean() < 0.9  # the limit and the anti-windup were exercised, not always on
+
+
+@needs_cc
+def test_c_loop_track_and_prefilter_lookup_match_python(tmp_path):
+    sched = Schedule.from_table(make_table(prefilters=True, failed=[(3, 1)]))
+    exe = build(sched, tmp_path, name="axis4")
+    rng = np.random.default_rng(5)
+    n = 4000
+    k = np.arange(n)
+    ref = np.repeat(rng.uniform(-20, 20, n // 400 + 1), 400)[:n]
+    meas = 2.0 * rng.standard_normal(n)
+    jl = 1200.0 + 300.0 * np.sin(2 * np.pi * k / 3000)  # inside cells of ok points only
+    st = 2.2e6 + 1e5 * np.cos(2 * np.pi * k / 2000)
+    out, _ = run_driver(exe, "track", np.column_stack([ref, meas, jl, st]), tmp_path, 2, "4.0")
+    run = LoopRunner(sched, "velocity", limit=4.0)
+    py = np.array([run.track(a, b, link_inertia=c, stiffness=d) for a, b, c, d in zip(ref, meas, jl, st)])
+    assert np.mean(np.abs(py) == 4.0) > 0.05
+    assert np.abs(out[:, 0] - py).max() / max(1.0, np.abs(py).max()) <= 1e-9
+    pts = np.column_stack([rng.uniform(800, 2700, 200), rng.uniform(1.5e6, 3e6, 200)])
+    out, _ = run_driver(exe, "pflookup", pts, tmp_path, 1 + 6 * 3)
+    for (x, y), row in zip(pts, out):
+        try:
+            kv = sched.controller_at("velocity", link_inertia=x, stiffness=y)
+            kp = sched.controller_at("position", link_inertia=x, stiffness=y)
+        except LpvHinfError:
+            assert row[0] == -2
+            continue
+        np.testing.assert_allclose(row[1:13].reshape(2, 6), kv.prefilter_sos, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(row[13:].reshape(1, 6), kp.prefilter_sos, rtol=1e-13, atol=1e-15)
 
 
 @needs_cc
