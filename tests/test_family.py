@@ -286,3 +286,96 @@ def test_design_point_silences_floating_point_warnings(grid, monkeypatch):
         r = design_point(((0, 0), AXIS, None, opts))
     assert [w for w in caught if issubclass(w.category, RuntimeWarning)] == []
     assert not r.ok and r.reason == "velocity loop: unstable trace"
+
+
+# ------------------------------------------------------------------ reference prefilters
+
+
+def _setpoint_design(loop: str, ki: float, b: float, Ts: float = 5e-4):
+    """A loop design carrying a real prefilter: the PI setpoint weight (b s + ki) / (s + ki)."""
+    from types import SimpleNamespace
+
+    from lpv_hinf.analysis.baseline import setpoint_prefilter
+    from lpv_hinf.implement.discrete import discretize
+
+    F = setpoint_prefilter(ki, b)
+    return SimpleNamespace(loop=loop, prefilter=F, prefilter_sos=discretize(F, Ts))
+
+
+def test_build_table_writes_each_points_prefilter(grid, full_run, tmp_path):
+    from lpv_hinf.implement.discrete import sos_response
+    from lpv_hinf.implement.table import write_table
+    from lpv_hinf.workflow.family import _prefilter_of
+
+    res, _ = full_run
+    withpf = {}
+    kib = {}
+    for idx, r in res.items():
+        ki, b = 8.0 + 4.0 * idx[0] + 2.0 * idx[1], 0.3 + 0.2 * idx[1]
+        sos, zpk = _prefilter_of(_setpoint_design("velocity", ki, b))
+        withpf[idx] = dataclasses.replace(r, velocity_prefilter_sos=sos, velocity_prefilter_zpk=zpk)
+        kib[idx] = (ki, b)
+    table, info = build_table(grid, withpf, options=family_options(grid))
+    p = tmp_path / "pf.h5"
+    write_table(p, table)
+    t = read_table(p)
+    pf = t.velocity_prefilter_sos
+    assert pf.shape[:2] == (2, 2) and t.position_prefilter_sos.shape == (2, 2, 1, 6)
+    w = np.array([0.0, 1.0, 30.0, 300.0])
+    for idx, (ki, b) in kib.items():
+        # the stored sections are the point's own prefilter (independent: the Tustin map of
+        # (b s + ki) / (s + ki) evaluated directly), with unit DC gain in every row
+        zw = np.exp(1j * w * 5e-4)
+        c = 2.0 / 5e-4 * (zw - 1) / (zw + 1)
+        np.testing.assert_allclose(sos_response(pf[idx], 5e-4, w), (b * c + ki) / (c + ki), rtol=1e-9)
+        np.testing.assert_allclose(pf[idx][:, :3].sum(1), pf[idx][:, 3:].sum(1), rtol=0, atol=1e-12)
+        assert t.point_data["velocity/prefilter_continuous_gain"][idx] == pytest.approx(b)
+    s = Schedule.load(p)
+    assert s.has_prefilter("velocity") and not s.has_prefilter("position")
+    k = s.controller_at("velocity", link_inertia=1550.0, stiffness=2.4e6).prefilter_sos
+    assert abs(np.prod(k[:, :3].sum(1) / k[:, 3:].sum(1)) - 1.0) < 1e-13
+    assert "velocity_prefilter" in json.loads(t.provenance["max_coefficient_jump"])
+    # a table of designs without prefilters: F = 1
+    t0, _ = build_table(grid, res, options=family_options(grid))
+    np.testing.assert_array_equal(
+        t0.velocity_prefilter_sos[..., 0, :], np.tile([1.0, 0, 0, 1, 0, 0], (2, 2, 1))
+    )
+
+
+def test_design_point_carries_the_loop_designs_prefilter(grid, monkeypatch):
+    # the point job takes LoopDesign.prefilter / prefilter_sos of the design (here attached to the
+    # real velocity design) into its result; an unstable prefilter fails the point with its reason
+    import lpv_hinf.workflow.design as design_mod
+    from lpv_hinf.workflow.family import design_point
+
+    real = design_mod.design_velocity
+    extra = {"F": _setpoint_design("velocity", 12.0, 0.4)}
+
+    def with_prefilter(*a, **kw):
+        d = real(*a, **kw)
+        d.prefilter, d.prefilter_sos = extra["F"].prefilter, extra["F"].prefilter_sos
+        return d
+
+    monkeypatch.setattr(design_mod, "design_velocity", with_prefilter)
+    opts = dataclasses.asdict(family_options(grid))
+    params = dict(AXIS)
+    params.pop("current_limit")
+    r = design_point(((0, 0), params, None, opts))
+    assert r.ok, r.reason
+    np.testing.assert_allclose(np.asarray(r.velocity_prefilter_sos), extra["F"].prefilter_sos, rtol=1e-12)
+    assert r.velocity_prefilter_zpk["gain"] == pytest.approx(0.4)
+    assert r.position_prefilter_sos is None
+    back = PointResult.from_json(json.loads(json.dumps(r.to_json())))  # the checkpoint keeps it
+    assert back.velocity_prefilter_sos == r.velocity_prefilter_sos
+    # a prefilter that is not stable, or whose DC gain is not 1, is refused with the loop named
+    from types import SimpleNamespace
+
+    from lpv_hinf.errors import LpvHinfError
+    from lpv_hinf.workflow.family import _prefilter_of
+
+    bad = SimpleNamespace(loop="position", prefilter=None, prefilter_sos=np.array([[-0.2, 0, 0, 1, -1.2, 0]]))
+    with pytest.raises(LpvHinfError, match="position prefilter: the prefilter is not stable"):
+        _prefilter_of(bad)
+    bad.prefilter_sos = np.array([[0.2, 0, 0, 1, -0.5, 0]])
+    with pytest.raises(LpvHinfError, match=r"DC gain F\(1\) = 0.4 must be 1"):
+        _prefilter_of(bad)

@@ -11,7 +11,9 @@ and loses nothing; a failed point is recorded with its reason.
 
 At the end the sections of all points are brought to one count and one order
 (:func:`align_sections`) so that interpolating coefficients between
-neighbours is meaningful, and the table is written (HDF5, format version 1),
+neighbours is meaningful -- the controllers' and, where the designs have one,
+the reference prefilters' (:func:`prefilter_table`: unit-DC sections, identity
+where a point has none) -- and the table is written (HDF5, format version 2),
 with the generalized plant of every synthesis (``/<loop>/genplant``: what
 ``lpv-hinf verify`` needs to re-check gamma without this code).
 
@@ -50,6 +52,7 @@ __all__ = [
     "design_point",
     "run_family",
     "align_sections",
+    "prefilter_table",
     "build_table",
     "run_schedule",
     "coefficient_jumps",
@@ -87,6 +90,11 @@ class PointResult:
     position_genplant: dict[str, Any] | None = None
     failed_checks: list[dict[str, Any]] | None = None
     n_checks: int = 0
+    #: the loops' reference prefilters (unit-DC sections, continuous zpk); None: F = 1
+    velocity_prefilter_sos: list[list[float]] | None = None
+    position_prefilter_sos: list[list[float]] | None = None
+    velocity_prefilter_zpk: dict[str, Any] | None = None
+    position_prefilter_zpk: dict[str, Any] | None = None
 
     def to_json(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -133,6 +141,28 @@ def point_target_checks(axis: AxisParameters, vel: Any, pos: Any, sample_time: f
         m = {"velocity": vel.metrics[case], "position": pos.metrics[case]}
         out += target_checks(axis, Cv, Cp, m, Ts=Ts, scope=scope, thresholds=th)
     return out
+
+
+def _prefilter_of(L: Any) -> tuple[list[list[float]] | None, dict[str, Any] | None]:
+    """A loop design's reference prefilter as unit-DC sections and continuous zpk (None, None: F = 1).
+
+    Raises
+    ------
+    LpvHinfError
+        When the prefilter is not stable or its DC gain is not 1 (the point fails with that reason).
+    """
+    from ..implement.discrete import prefilter_sections
+    from .design import zpk_dict
+
+    sos = getattr(L, "prefilter_sos", None)
+    if sos is None:
+        return None, None
+    try:
+        sections = prefilter_sections(np.asarray(sos, float))
+    except LpvHinfError as exc:
+        raise LpvHinfError(f"{L.loop} prefilter: {exc}") from None
+    F = getattr(L, "prefilter", None)
+    return sections.tolist(), (zpk_dict(F) if F is not None else None)
 
 
 def design_point(
@@ -184,6 +214,7 @@ def _design_point(
                 sc[f"{p}/{case}/link_overshoot"] = m.link.overshoot if m.link else math.inf
                 sc[f"{p}/{case}/motor_overshoot"] = m.motor.overshoot if m.motor else math.inf
         checks = point_target_checks(axis, vel, pos, options.sample_time)
+        pf = {L.loop: _prefilter_of(L) for L in (vel, pos)}
         return PointResult(
             index=tuple(index),
             ok=True,
@@ -202,6 +233,10 @@ def _design_point(
                 if not c.passed and not c.informational
             ],
             n_checks=len(checks),
+            velocity_prefilter_sos=pf["velocity"][0],
+            position_prefilter_sos=pf["position"][0],
+            velocity_prefilter_zpk=pf["velocity"][1],
+            position_prefilter_zpk=pf["position"][1],
         )
     except LpvHinfError as exc:
         return PointResult(index=tuple(index), ok=False, reason=str(exc), elapsed=time.perf_counter() - t0)
@@ -644,6 +679,58 @@ def align_sections(
     return out
 
 
+def prefilter_table(
+    results: dict[tuple[int, ...], PointResult], loop: str, shape: tuple[int, ...], Ts: float
+) -> np.ndarray | None:
+    """The ``/<loop>/prefilter_sos`` array of the ok points, or None when no point has a prefilter.
+
+    Every point's prefilter (identity where its design has none) is brought to the
+    grid's count and order of sections by :func:`align_sections` (rows scaled at
+    DC), then every row is scaled to unit DC gain
+    (:func:`~lpv_hinf.implement.discrete.prefilter_sections`), which the table
+    requires so that interpolated prefilters keep ``F(1) = 1``.  Failed points are NaN.
+    """
+    from ..implement.discrete import prefilter_sections
+
+    pfs = {i: getattr(r, f"{loop}_prefilter_sos") for i, r in results.items() if r.ok}
+    if not any(v is not None for v in pfs.values()):
+        return None
+    sections = {i: (_IDENT[None, :].copy() if v is None else np.asarray(v, float)) for i, v in pfs.items()}
+    out = align_sections(sections, shape, Ts, ref_frequency=0.0)
+    for i in pfs:
+        out[i] = prefilter_sections(out[i])
+    return out
+
+
+def _prefilter_zpk_data(
+    results: dict[tuple[int, ...], PointResult], loop: str, shape: tuple[int, ...]
+) -> dict[str, np.ndarray]:
+    """Point data ``<loop>/prefilter_continuous_{gain,zeros,poles}`` (gain 1, no roots where F = 1)."""
+    ok = {i: r for i, r in results.items() if r.ok}
+    z = {
+        i: getattr(r, f"{loop}_prefilter_zpk") or {"gain": 1.0, "zeros": [], "poles": []}
+        for i, r in ok.items()
+    }
+    if not any(getattr(r, f"{loop}_prefilter_zpk") for r in ok.values()):
+        return {}
+    nz = max(len(v["zeros"]) for v in z.values())
+    npl = max(len(v["poles"]) for v in z.values())
+    zeros = np.full(shape + (max(nz, 1), 2), np.nan)
+    poles = np.full(shape + (max(npl, 1), 2), np.nan)
+    gain = np.full(shape, np.nan)
+    for i, v in z.items():
+        if v["zeros"]:
+            zeros[i][: len(v["zeros"])] = v["zeros"]
+        if v["poles"]:
+            poles[i][: len(v["poles"])] = v["poles"]
+        gain[i] = v["gain"]
+    return {
+        f"{loop}/prefilter_continuous_zeros": zeros,
+        f"{loop}/prefilter_continuous_poles": poles,
+        f"{loop}/prefilter_continuous_gain": gain,
+    }
+
+
 def coefficient_jumps(sos: np.ndarray, ok: np.ndarray) -> tuple[float, tuple[int, ...] | None, int | None]:
     """Largest relative coefficient change between grid neighbours (both ok).
 
@@ -720,7 +807,7 @@ def pad_genplants(plants: dict[tuple[int, ...], dict[str, Any]], shape: tuple[in
 
 
 def build_table(grid: GridFile, results: dict[tuple[int, ...], PointResult], *, options: Any = None):
-    """The gridded schedule table (format version 1) from the point results."""
+    """The gridded schedule table (format version 2, with the points' prefilters) from the point results."""
     from ..implement.table import ScheduleTable
 
     shape = grid.shape
@@ -754,6 +841,8 @@ def build_table(grid: GridFile, results: dict[tuple[int, ...], PointResult], *, 
         Ts,
         ref_frequency=crossover("position"),
     )
+    vpf = prefilter_table(results, "velocity", shape, Ts)
+    ppf = prefilter_table(results, "position", shape, Ts)
     keys = sorted({k for r in results.values() if r.ok for k in r.scalars})
     point_data: dict[str, np.ndarray] = {}
     verification: dict[str, np.ndarray] = {}
@@ -787,6 +876,8 @@ def build_table(grid: GridFile, results: dict[tuple[int, ...], PointResult], *, 
             point_data[f"{loop}/continuous_zeros"] = zeros
             point_data[f"{loop}/continuous_poles"] = poles
             point_data[f"{loop}/continuous_gain"] = gain
+        # the continuous prefilter the discrete one came from (verification's continuous loops)
+        point_data.update(_prefilter_zpk_data(results, loop, shape))
     plant: dict[str, Any] = {}
     base = grid.axis.as_dict(include_limits=True)
     axis_names = list(grid.axes)
@@ -820,6 +911,10 @@ def build_table(grid: GridFile, results: dict[tuple[int, ...], PointResult], *, 
                 notes.append(f"no /{loop}/genplant: {exc}")
     jump, where, d = coefficient_jumps(vel, ok)
     jump_p, where_p, d_p = coefficient_jumps(pos, ok)
+    jumps: dict[str, Any] = {"velocity": [jump, where, d], "position": [jump_p, where_p, d_p]}
+    for loop, arr in (("velocity", vpf), ("position", ppf)):
+        if arr is not None:
+            jumps[f"{loop}_prefilter"] = list(coefficient_jumps(arr, ok))
     provenance = {
         "created_by": f"lpv_hinf {__version__}",
         "solver": grid.solver,
@@ -829,9 +924,7 @@ def build_table(grid: GridFile, results: dict[tuple[int, ...], PointResult], *, 
         ),
         "grid_file": grid.source_text,
         "options": json.dumps(dataclasses.asdict(options) if options is not None else {}, default=str),
-        "max_coefficient_jump": json.dumps(
-            {"velocity": [jump, where, d], "position": [jump_p, where_p, d_p]}
-        ),
+        "max_coefficient_jump": json.dumps(jumps),
     }
     status = (~ok).astype(np.int8)
     return ScheduleTable.gridded(
@@ -848,6 +941,8 @@ def build_table(grid: GridFile, results: dict[tuple[int, ...], PointResult], *, 
         verification_attrs={"source": "design-time metrics; run 'lpv-hinf verify' for the checks"},
         provenance=provenance,
         genplant=genplant,
+        velocity_prefilter_sos=vpf,
+        position_prefilter_sos=ppf,
     ), {"velocity_jump": (jump, where, d), "position_jump": (jump_p, where_p, d_p), "notes": notes}
 
 
