@@ -217,3 +217,30 @@ def test_fast_parameter_variation_stays_bounded(table):
     assert np.all(np.isfinite(r.motor_velocity))
     assert np.max(np.abs(r.motor_velocity)) < 3.0
     assert abs(r.motor_velocity[-1] - 1.0) < 0.5
+
+
+def test_position_prefilter_at_every_vertex_and_in_the_checks(table):
+    # the position design's reference prefilter (here a real one attached to the design: a
+    # first-order lag, Tustin at Ts, unit DC) goes to /position/prefilter_ss at all four vertices
+    import dataclasses
+
+    from lpv_hinf.implement.discrete import discretize, prefilter_sections
+
+    path, d, _ = table
+    F = control.tf([1.0], [0.05, 1.0])
+    d2 = dataclasses.replace(
+        d, position_prefilter=F, position_prefilter_sos=prefilter_sections(discretize(F, 5e-4))
+    )
+    t, _ = build_polytopic_table(d2, workers=1, progress=False)
+    sched = Schedule.from_table(t)
+    assert sched.has_prefilter("position") and not sched.has_prefilter("velocity")
+    zd = np.exp(1j * np.array([0.0, 5.0, 50.0]) * 5e-4)
+    for idx in np.ndindex(2, 2):
+        A, B, C, D = (t.position_prefilter_ss[k][idx] for k in "ABCD")
+        got = np.array([(C @ np.linalg.solve(z * np.eye(A.shape[0]) - A, B) + D)[0, 0] for z in zd])
+        c = 2.0 / 5e-4 * (zd - 1) / (zd + 1)  # the Tustin image of 1 / (0.05 s + 1), independently
+        np.testing.assert_allclose(got, 1.0 / (0.05 * c + 1.0), rtol=1e-10)
+    # the discrete position checks used it: the prefiltered link settles later than without
+    before = Schedule.load(path).table.verification["position_link_settling"]
+    after = t.verification["position_link_settling"]
+    assert np.all(after > before)

@@ -21,8 +21,11 @@ One polytopic design (Apkarian, Gahinet & Becker 1995;
    :func:`lpv_hinf.workflow.design.design_position` around the closed
    velocity loop at the box centre (simplified as a single design; a tuned
    proportional gain if that design is impossible), stored at all four
-   vertices.  **There is no LPV guarantee for it**: it is only checked point
-   by point;
+   vertices, and so is its reference prefilter (``LoopDesign.prefilter_sos``,
+   when the design has one: ``/position/prefilter_ss``, the same at every
+   vertex, so that every combination is that prefilter exactly).  **There is no
+   LPV guarantee for it**: it is only checked point by point.  The polytopic
+   velocity loop has no prefilter of its own (``F = 1``);
 5. the checks, at every grid point and on a refined mesh (midpoints added):
    the frozen-point ``||T_wz||_inf`` (AB13DD) of the generalized plant at that
    point with the scheduled continuous controller, which must be below
@@ -126,6 +129,9 @@ class PolytopicDesign:
     position_gamma: float
     position_gamma_opt: float
     position_description: str = ""
+    #: reference prefilter of the position design (continuous, and discrete unit-DC sections); None: F = 1
+    position_prefilter: control.LTI | None = None
+    position_prefilter_sos: np.ndarray | None = None
     shrunk: float = 1.0
     notes: list[str] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
@@ -288,13 +294,21 @@ def design_polytopic(
         cross_check=False,
     )
     Kcd = control.sample_system(Kc, Ts, method="bilinear", prewarp_frequency=prewarp)
-    vel_ns = types.SimpleNamespace(continuous=control.tf(Kc), discrete=Kcd)
+    vel_ns = types.SimpleNamespace(
+        continuous=control.tf(Kc), discrete=Kcd, prefilter=None, prefilter_sos=None, prefilter_discrete=None
+    )
+    pf_c, pf_sos = None, None
     pspecs = position_specs(specs)
     try:
         pos = design_position(ax_c, vel_ns, pspecs, options=opts)  # type: ignore[arg-type]
         Kp_c, Kp_d = pos.continuous, control.ss(pos.discrete)
         pg, pgo = float(pos.synthesis.gamma), float(pos.synthesis.gamma_opt)
         what = f"H-infinity (order {pos.simplification.order_after}, gamma {pg:.4g})"
+        if getattr(pos, "prefilter_sos", None) is not None:
+            from ..implement.discrete import prefilter_sections
+
+            pf_c, pf_sos = pos.prefilter, prefilter_sections(np.asarray(pos.prefilter_sos, float))
+            what += ", with its reference prefilter"
     except LpvHinfError as exc:
         # e.g. a far right-half-plane zero of the velocity controller makes the zero-preserving
         # position weights impossible: fall back to a proportional gain tuned around the same loop
@@ -331,6 +345,8 @@ def design_polytopic(
         position_gamma=pg,
         position_gamma_opt=pgo,
         position_description=f"one LTI position controller at the box centre, {what}",
+        position_prefilter=pf_c,
+        position_prefilter_sos=pf_sos,
         shrunk=shrunk,
         notes=notes,
         timings={"synthesis": t1 - t0, "position": t2 - t1},
@@ -359,9 +375,15 @@ def _refined(v: np.ndarray) -> np.ndarray:
     return np.sort(np.concatenate([v, mids]))
 
 
-def _point_job(job: tuple[dict[str, float], tuple, tuple, float, bool]) -> dict[str, float]:
-    """Discrete metrics at one point (the unit of parallel work; plain data in and out)."""
-    params, vss, pss, Ts, with_position = job
+def _point_job(job: tuple) -> dict[str, float]:
+    """Discrete metrics at one point (the unit of parallel work; plain data in and out).
+
+    ``job`` = (parameters, velocity (A, B, C, D), position (A, B, C, D), Ts, with_position
+    [, position prefilter (A, B, C, D) or None]); the position loop's reference response
+    goes through its prefilter.
+    """
+    params, vss, pss, Ts, with_position = job[:5]
+    pf = job[5] if len(job) > 5 else None
     from ..analysis.metrics import position_metrics, velocity_metrics
 
     ax = AxisParameters(**params)
@@ -379,7 +401,8 @@ def _point_job(job: tuple[dict[str, float], tuple, tuple, float, bool]) -> dict[
         out["disk_margin"] = m.disk_margin
         if with_position:
             Kp = control.ss(*pss, Ts)
-            pm = position_metrics(ax, Kv, Kp, Ts=Ts)
+            Fp = None if pf is None or np.shape(pf[0])[0] == 0 else control.ss(*pf, Ts)
+            pm = position_metrics(ax, Kv, Kp, Ts=Ts, prefilter=Fp)
             out["position_stable"] = float(pm.stable)
             out["position_zeta_min"] = pm.zeta_min
             out["position_link_settling"] = pm.link.settling_time if pm.link else math.inf
@@ -400,7 +423,7 @@ def _discrete_stable(
 
 
 def build_polytopic_table(design: PolytopicDesign, *, workers: int = 2, progress: bool = True):
-    """The polytopic schedule table (format v1) with its frozen-point verification.
+    """The polytopic schedule table (format v2) with its frozen-point verification.
 
     Returns ``(table, summary)``; the discrete checks use the controllers as
     the runtime scheduler computes them from the table (``Schedule.from_table``).
@@ -417,6 +440,12 @@ def build_polytopic_table(design: PolytopicDesign, *, workers: int = 2, progress
     Ts = grid.sample_time
     vss = _vertex_arrays(design, names, lambda i: design.velocity_ss[i])
     pss = _vertex_arrays(design, names, lambda i: design.position_discrete)
+    ppf = None
+    if design.position_prefilter_sos is not None:
+        from ..implement.discrete import sos_ss
+
+        Fpd = control.ss(sos_ss(design.position_prefilter_sos, Ts))
+        ppf = _vertex_arrays(design, names, lambda i: Fpd)
     # the coordinate items in the order of the table's parameter_names
     items = ["1/link_inertia" if n == "link_inertia" else n for n in names]
     vc = f"multilinear in ({', '.join(items)})"
@@ -500,6 +529,7 @@ def build_polytopic_table(design: PolytopicDesign, *, workers: int = 2, progress
         status_reason=reason.astype(str),
         point_data=point_data,
         provenance=provenance,
+        position_prefilter_ss=ppf,
     )
     sched = Schedule.from_table(table0)
     # discrete checks at the grid points with the controllers read back through the scheduler
@@ -507,8 +537,10 @@ def build_polytopic_table(design: PolytopicDesign, *, workers: int = 2, progress
     for idx in np.ndindex(*shape):
         jl, k = point(idx)
         kv = sched.controller_at("velocity", **{n: float(axes[n][i]) for n, i in zip(names, idx)}).ss
-        kp = sched.controller_at("position", **{n: float(axes[n][i]) for n, i in zip(names, idx)}).ss
-        jobs.append((grid.axis.with_(link_inertia=jl, stiffness=k).as_dict(), kv, kp, Ts, True))
+        kpc = sched.controller_at("position", **{n: float(axes[n][i]) for n, i in zip(names, idx)})
+        jobs.append(
+            (grid.axis.with_(link_inertia=jl, stiffness=k).as_dict(), kv, kpc.ss, Ts, True, kpc.prefilter_ss)
+        )
     results = _run_jobs(jobs, workers, progress)
     keys = sorted({k for r in results for k in r})
     ver = {k: np.full(shape, np.nan) for k in keys}
@@ -681,7 +713,8 @@ def simulate_moving(
     ``scipy.integrate.solve_ivp`` (RK45) between the controller samples; the
     current is held (ZOH) over each sample.  The controller is the
     schedule's velocity loop run by :class:`lpv_hinf.implement.scheduler.LoopRunner`
-    with the parameters of the sampling instant.
+    (``u = C (F r - y)`` with the loop's prefilter, at rest at the start) with the
+    parameters of the sampling instant.
 
     Parameters
     ----------
@@ -717,6 +750,7 @@ def simulate_moving(
     B = lpv.B[0][:, 0]
     Ts = float(schedule.sample_time)
     run = LoopRunner(schedule, "velocity", limit=limit)
+    run.reset(reference=0.0)  # the axis starts at rest: the prefilter too
     names = schedule.parameter_names
     n = int(round(t_end / Ts))
     t = np.arange(n) * Ts
@@ -732,7 +766,7 @@ def simulate_moving(
         jl = float(link_inertia(tk))
         params = {"link_inertia": jl, "stiffness": K}
         r = float(reference(tk))
-        cur = run.step(r - x[0], **{nm: params[nm] for nm in names})
+        cur = run.track(r, x[0], **{nm: params[nm] for nm in names})
         out["r"][k], out["wm"][k], out["wl"][k], out["i"][k], out["jl"][k] = r, x[0], Kr * x[1] / jl, cur, jl
         if not np.all(np.isfinite(x)) or abs(x[0]) > bound:
             bounded = False
