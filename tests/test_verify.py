@@ -735,3 +735,99 @@ def test_moving_parameter_follows_a_robot_trajectory_file(tmp_path, pi_path):
     bad.write_text("[moving]\ntrajectory = 3\n")
     with pytest.raises(V.VerifyConfigError, match="moving.trajectory"):
         V.load_config(bad)
+
+
+# ---------------------------------------------------------------------------
+# reference prefilters (format version 2)
+# ---------------------------------------------------------------------------
+
+FV = control.tf([1.0], [0.05, 1.0])  # velocity prefilter: a 50 ms lag
+FP = control.tf([0.02, 1.0], [0.1, 1.0])  # position prefilter: a lag-lead with F(0) = 1
+
+
+def _with_prefilters(src: Path, dst: Path) -> Path:
+    """The table at ``src`` with both prefilters (discrete: Tustin at TS, unit-DC sections;
+    continuous: their zpk as point data), written to ``dst``."""
+    from lpv_hinf.implement.discrete import prefilter_sections
+
+    t = read_table(src)
+    shape = t.status.shape
+    pd = dict(t.point_data)
+    pfs = {}
+    for loop, F in (("velocity", FV), ("position", FP)):
+        pfs[loop] = np.broadcast_to(prefilter_sections(discretize(F, TS)), shape + (1, 6)).copy()
+        z, p = control.zeros(F), control.poles(F)
+        pd[f"{loop}/prefilter_continuous_zeros"] = np.tile(
+            [[z[0].real, 0.0]] if z.size else [[np.nan] * 2], shape + (1, 1)
+        )
+        pd[f"{loop}/prefilter_continuous_poles"] = np.tile([[p[0].real, 0.0]], shape + (1, 1))
+        pd[f"{loop}/prefilter_continuous_gain"] = np.full(shape, float(F.num[0][0][0] / F.den[0][0][0]))
+    write_table(
+        dst,
+        dataclasses.replace(
+            t, point_data=pd, velocity_prefilter_sos=pfs["velocity"], position_prefilter_sos=pfs["position"]
+        ),
+    )
+    return dst
+
+
+def test_reference_checks_use_the_prefilters_feedback_checks_do_not(tmp_path, axis, pi_path):
+    from lpv_hinf.analysis.loops import velocity_loop
+    from lpv_hinf.analysis.metrics import position_metrics, velocity_metrics
+    from lpv_hinf.analysis.norms import spectral_abscissa
+
+    path = _with_prefilters(pi_path, tmp_path / "pf.h5")
+    cfg = V.load_config(cfg_file(tmp_path))
+    plain = V.verify_table(pi_path, refine=2, config=cfg, quick=True, progress=False)
+    res = V.verify_table(path, refine=2, config=cfg, quick=True, progress=False)
+    assert any("reference response checked with the table's prefilter" in n for n in res.notes)
+
+    def values(r):
+        return {(c.name, c.point.index if c.point else None): c.value for c in r.checks}
+
+    a, b = values(plain), values(res)
+    assert a.keys() == b.keys()
+    feedback = ("stable", "disk_margin", "sensitivity_peak", "complementary_peak", "zeta_min")
+    compared = {"feedback": 0, "settling": 0}
+    for (name, idx), v in a.items():
+        _, loop, metric = (name.split("/") + ["", ""])[:3]
+        if loop == "velocity" and metric in feedback:
+            assert b[(name, idx)] == v, name  # the velocity loop's own prefilter changes no feedback number
+            compared["feedback"] += 1
+        if loop == "velocity" and metric == "link_settling":
+            assert b[(name, idx)] > v, name  # the 50 ms lag slows the link's reference response
+            compared["settling"] += 1
+    # grid (4), mesh (5) and continuous (4) points: 13 of each velocity check (at least four
+    # feedback checks each: stability, disk margin, ||S||, zeta_min; plus the delay checks)
+    assert compared["settling"] == 13 and compared["feedback"] >= 13 * 4
+    ax = V.PlantModel(read_table(path)).at_index((0, 1))
+    far = V.f_ar_hz(ax)
+    sched = Schedule.load(path)
+    p = {"link_inertia": JL[0], "stiffness": STIFF[1]}
+    Cv, Cp = (V.controller_ss(sched.controller_at(lp, **p)) for lp in ("velocity", "position"))
+    Fvd, Fpd = (control.ss(sos_ss(discretize(F, TS), TS)) for F in (FV, FP))
+    # the discrete reference numbers are those of the loops with the prefilters in front (built in
+    # one piece by lpv_hinf.analysis.metrics), the position loop closed through F_velocity
+    mv = velocity_metrics(ax, Cv, Ts=TS, prefilter=Fvd)
+    mp = position_metrics(ax, Cv, Cp, Ts=TS, prefilter=Fpd, velocity_prefilter=Fvd)
+    assert b[("grid/velocity/link_settling", (0, 1))] == pytest.approx(mv.link.settling_time * far, rel=1e-9)
+    assert b[("grid/position/link_settling", (0, 1))] == pytest.approx(mp.link.settling_time * far, rel=1e-9)
+    assert b[("grid/position/motor_overshoot", (0, 1))] == pytest.approx(
+        mp.motor.overshoot, rel=1e-9, abs=1e-12
+    )
+    rho = spectral_abscissa(position_loop(ax, Cv, Cp, Ts=TS, velocity_prefilter=Fvd).sys)
+    assert b[("grid/position/stable", (0, 1))] == pytest.approx(rho, rel=1e-12)
+    # the continuous loops use the stored continuous prefilters
+    Kv = V.continuous_controller(read_table(path), "velocity", (0, 1))
+    mc = velocity_metrics(ax, Kv, prefilter=FV, nyquist=math.pi / TS)
+    assert b[("continuous/velocity/link_settling", (0, 1))] == pytest.approx(
+        mc.link.settling_time * far, rel=1e-9
+    )
+    # and the figures' loops carry them: the link step response is the plain loop's driven by F r
+    lp = V.loops_at(res, {"kind": "grid", "index": [0, 1], "params": p})
+    n = 3000
+    _, y = simulate(lp["velocity"].sys, 0, (n - 1) * TS)
+    plain_loop = velocity_loop(ax, Cv, Ts=TS)
+    rf = control.forced_response(Fvd, U=np.ones(n)).outputs
+    want = control.forced_response(plain_loop.sys[plain_loop.index("link_velocity"), 0], U=rf).outputs
+    np.testing.assert_allclose(y[lp["velocity"].index("link_velocity")][:n], want, atol=1e-9)

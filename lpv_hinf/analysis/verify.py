@@ -32,6 +32,19 @@ Checks (docs/verification.md has the details and how to read the report):
 6. **PI baseline** - tuned at every grid point and put through the same checks,
    for comparison only (it never makes verification fail).
 
+Reference prefilters (format version 2, ``u = C (F r - y)``): the reference-step
+metrics (motor and link overshoot and settling, steady-state error) of each
+loop are those of the reference passed through the table's prefilter -- the
+discrete one (``/<loop>/prefilter_sos`` or ``prefilter_ss``, interpolated by the
+scheduler) for the discrete loops, the stored continuous one
+(``<loop>/prefilter_continuous_*``) for the continuous loops.  The feedback
+metrics of a loop (stability, margins, ``||S||``, ``||T||``, ``zeta_min``, load and
+noise response) do not depend on its own prefilter and are computed as before;
+the velocity prefilter, however, sits inside the position loop (the position
+controller's output is the velocity loop's reference), so the position loop is
+always closed through it -- in its metrics, its stability, the uncertainty box,
+the delay check and the moving-parameter simulation.
+
 The entry point of the command line is :func:`run_verify`; :func:`verify_table`
 returns a :class:`VerifyResult` for programmatic use, and
 :mod:`lpv_hinf.analysis.report` turns it into text, JSON, figures and HTML.
@@ -64,7 +77,7 @@ from ..implement.scheduler import CascadeRunner, Schedule, ScheduledController
 from ..implement.table import ScheduleTable, grid_shape, read_table
 from ..model.axis import PHYSICAL_NAMES, AxisParameters, anti_resonance, axis_ss
 from .loops import position_loop, velocity_loop
-from .metrics import LoopMetrics, disk_margin
+from .metrics import LoopMetrics, disk_margin, response_horizon, step_metrics, step_response, time_grid
 from .norms import hinf_norm, spectral_abscissa
 from .targets import (
     DEFAULTS_PATH,
@@ -101,6 +114,8 @@ __all__ = [
     "gamma_recheck",
     "stored_genplant",
     "continuous_controller",
+    "continuous_prefilter",
+    "prefilter_ss",
     "zpk_realization",
     "box_search",
     "delay_check",
@@ -346,8 +361,28 @@ def controller_ss(sc: ScheduledController) -> control.StateSpace:
     return control.ss(A, B, C, D, sc.sample_time)
 
 
+def prefilter_ss(sc: ScheduledController) -> control.StateSpace | None:
+    """The discrete reference prefilter of a scheduled controller, None when it is ``F = 1``."""
+    if sc.prefilter_sos is not None:
+        pf = np.asarray(sc.prefilter_sos, float)
+        if np.array_equal(pf, np.tile([1.0, 0.0, 0.0, 1.0, 0.0, 0.0], (pf.shape[0], 1))):
+            return None
+        return control.ss(sos_ss(pf, sc.sample_time))
+    if sc.prefilter_ss is not None and np.shape(sc.prefilter_ss[0])[0] > 0:
+        return control.ss(*sc.prefilter_ss, sc.sample_time)
+    return None
+
+
 def _controllers(schedule: Schedule, params: Mapping[str, float]) -> tuple[control.StateSpace, ...]:
     return tuple(controller_ss(schedule.controller_at(loop, **params)) for loop in _LOOPS)
+
+
+def _prefilters(schedule: Schedule, params: Mapping[str, float]) -> tuple[control.StateSpace | None, ...]:
+    """The discrete prefilters ``(F_velocity, F_position)`` at ``params`` (None: ``F = 1``)."""
+    return tuple(
+        prefilter_ss(schedule.controller_at(loop, **params)) if schedule.has_prefilter(loop) else None
+        for loop in _LOOPS
+    )
 
 
 def grid_point_list(table: ScheduleTable) -> list[Point]:
@@ -401,10 +436,66 @@ def f_ar_hz(axis: AxisParameters) -> float:
 # ---------------------------------------------------------------------------
 
 
+def _reference_response(
+    m: LoopMetrics, loop: Any, reference_output: str, link_output: str, t_ref: float
+) -> LoopMetrics:
+    """``m`` with its reference-step metrics (motor, link, steady-state error, horizon) taken
+    from ``loop``, the same loop with the reference passed through its prefilter; the feedback
+    metrics of ``m`` are kept.  Same horizon rule and step metrics as ``loop_metrics``."""
+    if not m.stable:
+        return m
+    sys = loop.sys
+    horizon = response_horizon(sys, t_ref)
+    t = time_grid(sys, horizon)
+    y = step_response(sys, 0, t)
+    im, il = loop.index(reference_output), loop.index(link_output)
+    dc = control.dcgain(control.ss(sys.A, sys.B[:, :1], sys.C[im : im + 1], sys.D[im : im + 1, :1], sys.dt))
+    return dataclasses.replace(
+        m,
+        motor=step_metrics(t, y[im]),
+        link=step_metrics(t, y[il]),
+        steady_state_error=abs(1.0 - float(np.real(dc))),
+        horizon=horizon,
+    )
+
+
+def _loop_metrics(
+    axis: AxisParameters,
+    Cv: control.LTI,
+    Cp: control.LTI,
+    Ts: float | None,
+    Fv: control.LTI | None,
+    Fp: control.LTI | None,
+    nyquist: float | None,
+) -> dict[str, LoopMetrics]:
+    from .metrics import position_metrics, velocity_metrics
+
+    mv = velocity_metrics(axis, Cv, Ts=Ts, nyquist=nyquist)
+    if Fv is not None:
+        mv = _reference_response(
+            mv, velocity_loop(axis, Cv, Ts=Ts, prefilter=Fv), "motor_velocity", "link_velocity", 2.0
+        )
+    # the velocity prefilter is inside the position loop: its feedback metrics include it
+    mp = position_metrics(axis, Cv, Cp, Ts=Ts, velocity_prefilter=Fv, nyquist=nyquist)
+    if Fp is not None:
+        loop = position_loop(axis, Cv, Cp, Ts=Ts, prefilter=Fp, velocity_prefilter=Fv)
+        mp = _reference_response(mp, loop, "motor_position", "link_position", 3.0)
+    return {"velocity": mv, "position": mp}
+
+
 def point_metrics(
-    axis: AxisParameters, Cv: control.StateSpace, Cp: control.StateSpace, Ts: float
+    axis: AxisParameters,
+    Cv: control.StateSpace,
+    Cp: control.StateSpace,
+    Ts: float,
+    Fv: control.LTI | None = None,
+    Fp: control.LTI | None = None,
 ) -> dict[str, LoopMetrics]:
     """Metrics (docs/metrics.md) of the discrete velocity and position loops (ZOH plant).
+
+    ``Fv``, ``Fp``: the discrete reference prefilters (None: ``F = 1``); the
+    reference-step metrics are those of the prefiltered reference, the feedback
+    metrics those of the loop (module docstring).
 
     Raises
     ------
@@ -412,26 +503,39 @@ def point_metrics(
         When SLICOT cannot compute a norm (a loop at the very edge of stability);
         :func:`verify_table` records that as a failed ``metrics`` check.
     """
-    from .metrics import position_metrics, velocity_metrics
-
-    return {
-        "velocity": velocity_metrics(axis, Cv, Ts=Ts),
-        "position": position_metrics(axis, Cv, Cp, Ts=Ts),
-    }
+    return _loop_metrics(axis, Cv, Cp, Ts, Fv, Fp, None)
 
 
 def continuous_metrics(
-    axis: AxisParameters, Kv: control.StateSpace, Kp: control.StateSpace, *, nyquist: float | None = None
+    axis: AxisParameters,
+    Kv: control.StateSpace,
+    Kp: control.StateSpace,
+    *,
+    nyquist: float | None = None,
+    Fv: control.LTI | None = None,
+    Fp: control.LTI | None = None,
 ) -> dict[str, LoopMetrics]:
-    """Metrics of the continuous velocity and position loops (continuous controllers).
+    """Metrics of the continuous velocity and position loops (continuous controllers and prefilters).
 
     ``nyquist`` [rad/s] bounds the frequencies of the noise gain (the implementation's).
     """
-    from .metrics import position_metrics, velocity_metrics
+    return _loop_metrics(axis, Kv, Kp, None, Fv, Fp, nyquist)
 
+
+def loop_radius(
+    axis: AxisParameters,
+    Cv: control.LTI,
+    Cp: control.LTI,
+    Ts: float | None = None,
+    Fv: control.LTI | None = None,
+) -> dict[str, float]:
+    """The value of the ``stable`` check of both loops (:func:`~lpv_hinf.analysis.targets.loop_stability`),
+    with the position loop closed through the velocity prefilter ``Fv``."""
+    if Fv is None:
+        return loop_stability(axis, Cv, Cp, Ts)
     return {
-        "velocity": velocity_metrics(axis, Kv, nyquist=nyquist),
-        "position": position_metrics(axis, Kv, Kp, nyquist=nyquist),
+        "velocity": spectral_abscissa(velocity_loop(axis, Cv, Ts=Ts).sys),
+        "position": spectral_abscissa(position_loop(axis, Cv, Cp, Ts=Ts, velocity_prefilter=Fv).sys),
     }
 
 
@@ -535,6 +639,22 @@ def continuous_controller(table: ScheduleTable, loop: str, index: tuple[int, ...
     return zpk_realization(*stored_continuous(table, loop, index))
 
 
+def continuous_prefilter(
+    table: ScheduleTable, loop: str, index: tuple[int, ...]
+) -> control.StateSpace | None:
+    """The stored continuous prefilter of ``loop`` at a grid point (``<loop>/prefilter_continuous_*``),
+    None when the table has none there or it is ``F = 1`` (gain 1, no roots)."""
+    pd = table.point_data
+    keys = [f"{loop}/prefilter_continuous_{part}" for part in ("zeros", "poles", "gain")]
+    if not all(k in pd for k in keys):
+        return None
+    z, p = _roots(pd[keys[0]][index]), _roots(pd[keys[1]][index])
+    g = float(np.asarray(pd[keys[2]])[index])
+    if z.size == 0 and p.size == 0 and g == 1.0:
+        return None
+    return zpk_realization(z, p, g)
+
+
 def stored_genplant(
     table: ScheduleTable, loop: str, index: tuple[int, ...]
 ) -> tuple[control.StateSpace, int, int]:
@@ -607,12 +727,21 @@ def gamma_recheck(
 
 
 def _robust_eval(
-    axis: AxisParameters, Cv: control.StateSpace, Cp: control.StateSpace, Ts: float
+    axis: AxisParameters,
+    Cv: control.StateSpace,
+    Cp: control.StateSpace,
+    Ts: float,
+    Fv: control.LTI | None = None,
 ) -> dict[str, float]:
-    """Spectral radius and disk margin of both discrete loops (0 margin when unstable)."""
+    """Spectral radius and disk margin of both discrete loops (0 margin when unstable); the
+    position loop closed through the velocity prefilter ``Fv``."""
     out: dict[str, float] = {}
     for loop in _LOOPS:
-        cl = velocity_loop(axis, Cv, Ts=Ts) if loop == "velocity" else position_loop(axis, Cv, Cp, Ts=Ts)
+        cl = (
+            velocity_loop(axis, Cv, Ts=Ts)
+            if loop == "velocity"
+            else position_loop(axis, Cv, Cp, Ts=Ts, velocity_prefilter=Fv)
+        )
         rho = spectral_abscissa(cl.sys)
         out[f"{loop}_radius"] = rho
         out[f"{loop}_disk_margin"] = _disk_margin(cl.L) if rho < 1.0 else 0.0
@@ -649,6 +778,7 @@ def box_search(
     Cp: control.StateSpace,
     Ts: float,
     box: BoxSettings,
+    Fv: control.LTI | None = None,
 ) -> dict[str, Any]:
     """Worst case of stability and disk margin over the uncertainty box of one point.
 
@@ -670,7 +800,7 @@ def box_search(
 
     names = list(box.relative)
     if not names:
-        ev = _robust_eval(axis, Cv, Cp, Ts)
+        ev = _robust_eval(axis, Cv, Cp, Ts, Fv)
         s, loop = _score(ev)
         return {"worst_score": s, "worst_loop": loop, "stable": s > 0, "worst": {}, **ev, "evaluations": 1}
     nominal = axis.as_dict()
@@ -684,7 +814,7 @@ def box_search(
     def evaluate(x: np.ndarray) -> tuple[float, str, dict[str, float]]:
         key = tuple(np.round(np.clip(x, -1, 1), 12))
         if key not in cache:
-            ev = _robust_eval(axis_of(np.array(key)), Cv, Cp, Ts)
+            ev = _robust_eval(axis_of(np.array(key)), Cv, Cp, Ts, Fv)
             s, loop = _score(ev)
             cache[key] = (s, loop, ev)
         return cache[key]
@@ -730,7 +860,11 @@ def box_search(
 
 
 def delay_check(
-    axis: AxisParameters, Cv: control.StateSpace, Cp: control.StateSpace, Ts: float
+    axis: AxisParameters,
+    Cv: control.StateSpace,
+    Cp: control.StateSpace,
+    Ts: float,
+    Fv: control.LTI | None = None,
 ) -> dict[str, float]:
     """Both loops with one extra sample of computational delay (``z^-1`` after the velocity controller).
 
@@ -739,7 +873,7 @@ def delay_check(
     """
     z1 = control.ss(control.tf([1.0], [1.0, 0.0], Ts))
     Cvd = control.series(Cv, z1)
-    return _robust_eval(axis, control.ss(Cvd), Cp, Ts)
+    return _robust_eval(axis, control.ss(Cvd), Cp, Ts, Fv)
 
 
 # ---------------------------------------------------------------------------
@@ -839,6 +973,7 @@ def simulate_cascade(
     n = t.size
     names = schedule.parameter_names
     runner = CascadeRunner(schedule)
+    runner.reset(position_reference=0.0, velocity_reference=0.0)  # the plant starts at rest
     x = np.zeros(4)
     rec = np.zeros((n, 4))
     cur = np.zeros(n)
@@ -1485,9 +1620,19 @@ def verify_table(
             "continuous loops not checked: the table has no delivered continuous controllers "
             "(<loop>/continuous_zeros, _poles, _gain)"
         )
+    for lp in _LOOPS:
+        if schedule.has_prefilter(lp):
+            res.notes.append(f"{lp} loop: reference response checked with the table's prefilter")
+            if continuous and f"{lp}/prefilter_continuous_gain" not in table.point_data:
+                res.notes.append(
+                    f"{lp} loop: the table has a discrete prefilter but no continuous one "
+                    f"({lp}/prefilter_continuous_*); the continuous loops' reference response is "
+                    "checked without it"
+                )
 
     # 1. grid points ------------------------------------------------------
     node_ctrl: dict[tuple[int, ...], tuple[control.StateSpace, control.StateSpace]] = {}
+    node_pf: dict[tuple[int, ...], tuple[control.StateSpace | None, control.StateSpace | None]] = {}
     for pt in _progress(grid_point_list(table), "grid points", progress):
         idx = pt.index
         axis = plant.at_index(idx)
@@ -1502,19 +1647,34 @@ def verify_table(
             res.grid.append(rec)
             continue
         Cv, Cp = _controllers(schedule, pt.params)
+        Fv, Fp = _prefilters(schedule, pt.params)
         node_ctrl[idx] = (Cv, Cp)
-        rec["metrics"], checks = _evaluate_point("grid", pt, axis, Cv, Cp, Ts, far, th, th.link_settling_grid)
+        node_pf[idx] = (Fv, Fp)
+        rec["metrics"], checks = _evaluate_point(
+            "grid", pt, axis, Cv, Cp, Ts, far, th, th.link_settling_grid, prefilters=(Fv, Fp)
+        )
         res.checks += checks
         if continuous:
             try:
                 Kv, Kp = (continuous_controller(table, lp, idx) for lp in _LOOPS)
+                Fcv, Fcp = (continuous_prefilter(table, lp, idx) for lp in _LOOPS)
             except LpvHinfError as exc:
                 res.checks.append(
                     Check("continuous/controller", pt, math.nan, math.nan, "<=", False, note=str(exc))
                 )
             else:
                 rec["continuous_metrics"], checks = _evaluate_point(
-                    "continuous", pt, axis, Kv, Kp, None, far, th, th.link_settling_grid, nyquist=math.pi / Ts
+                    "continuous",
+                    pt,
+                    axis,
+                    Kv,
+                    Kp,
+                    None,
+                    far,
+                    th,
+                    th.link_settling_grid,
+                    nyquist=math.pi / Ts,
+                    prefilters=(Fcv, Fcp),
                 )
                 res.checks += checks
         if gamma_loops:
@@ -1542,7 +1702,7 @@ def verify_table(
                     res.checks.append(
                         Check(f"grid/{lp}/gamma_ratio", pt, r, 1 + th.gamma_rtol, "<=", ok, note=note)
                     )
-        d = delay_check(axis, Cv, Cp, Ts)
+        d = delay_check(axis, Cv, Cp, Ts, Fv)
         rec["delay"] = d
         for lp in _LOOPS:
             rho = d[f"{lp}_radius"]
@@ -1572,11 +1732,14 @@ def verify_table(
         rec["f_ar_hz"] = far
         try:
             Cv, Cp = _controllers(schedule, pt.params)
+            pf = _prefilters(schedule, pt.params)
         except LpvHinfError as exc:  # the cell needs a failed grid point
             rec["error"] = str(exc)
             res.mesh.append(rec)
             continue
-        rec["metrics"], checks = _evaluate_point("mesh", pt, axis, Cv, Cp, Ts, far, th, th.link_settling_mesh)
+        rec["metrics"], checks = _evaluate_point(
+            "mesh", pt, axis, Cv, Cp, Ts, far, th, th.link_settling_mesh, prefilters=pf
+        )
         res.checks += checks
         res.mesh.append(rec)
     skipped = sum("error" in r for r in res.mesh)
@@ -1596,7 +1759,7 @@ def verify_table(
             [p for p in grid_point_list(table) if p.index in node_ctrl], "uncertainty box", progress
         ):
             Cv, Cp = node_ctrl[pt.index]
-            b = box_search(plant.at_index(pt.index), Cv, Cp, Ts, cfg.box)
+            b = box_search(plant.at_index(pt.index), Cv, Cp, Ts, cfg.box, node_pf[pt.index][0])
             by_index[pt.index]["box"] = b
             rho = max(b["velocity_radius"], b["position_radius"])
             res.checks.append(
@@ -1706,20 +1869,23 @@ def _evaluate_point(
     *,
     informational: bool = False,
     nyquist: float | None = None,
+    prefilters: tuple[control.LTI | None, control.LTI | None] = (None, None),
 ) -> tuple[dict[str, Any] | None, list[Check]]:
     """Metrics record and loop checks at one point (a failed ``metrics`` check if they cannot be computed).
 
     ``Ts=None``: the continuous loops (continuous controllers, continuous plant).
+    ``prefilters``: ``(F_velocity, F_position)`` in the loops' time domain (None: ``F = 1``).
     Floating-point warnings of an unstable loop's simulation are silenced here:
     the ``stable`` check reports the condition.
     """
     try:
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            Fv, Fp = prefilters
             if Ts is None:
-                m = continuous_metrics(axis, Cv, Cp, nyquist=nyquist)
+                m = continuous_metrics(axis, Cv, Cp, nyquist=nyquist, Fv=Fv, Fp=Fp)
             else:
-                m = point_metrics(axis, Cv, Cp, Ts)
-            radius = loop_stability(axis, Cv, Cp, Ts)
+                m = point_metrics(axis, Cv, Cp, Ts, Fv, Fp)
+            radius = loop_radius(axis, Cv, Cp, Ts, Fv)
     except (ArithmeticError, np.linalg.LinAlgError) as exc:
         note = f"metrics could not be computed ({type(exc).__name__}: {str(exc).strip()[:120]})"
         return None, [Check(f"{scope}/metrics", pt, math.nan, math.nan, "<=", False, informational, note)]
@@ -1750,12 +1916,14 @@ def loops_at(result: VerifyResult, point: Mapping[str, Any]) -> dict[str, Any]:
     params = dict(point["params"])
     axis = plant.at_index(tuple(point["index"])) if point["kind"] == "grid" else plant.at(params)
     Cv, Cp = _controllers(schedule, params)
+    Fv, Fp = _prefilters(schedule, params)
     Ts = table.sample_time
     return {
         "axis": axis,
-        "velocity": velocity_loop(axis, Cv, Ts=Ts),
-        "position": position_loop(axis, Cv, Cp, Ts=Ts),
+        "velocity": velocity_loop(axis, Cv, Ts=Ts, prefilter=Fv),
+        "position": position_loop(axis, Cv, Cp, Ts=Ts, prefilter=Fp, velocity_prefilter=Fv),
         "controllers": (Cv, Cp),
+        "prefilters": (Fv, Fp),
     }
 
 
