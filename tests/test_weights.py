@@ -88,7 +88,8 @@ def test_bad_weights_are_rejected_with_a_message():
         check_weight(control.tf([1, 0, 1], [1, 1]), "W_T")
     with pytest.raises(WeightError, match="not minimum phase"):
         check_weight(control.tf([1, -2], [1, 3]), "W_S")
-    with pytest.raises(WeightError, match="right half-plane"):
+    with pytest.raises(WeightError, match="nothing for the zero-preserving target"):
+        # its only zero is a well-damped right-half-plane one: nothing T* could carry
         zero_preserving_weights(control.tf([1, -1], [1, 2, 3]), PAPER_SPECS)
 
 
@@ -118,27 +119,116 @@ def test_zpk_ss_keeps_lightly_damped_roots_exact():
     np.testing.assert_allclose(key(s.poles()), key(p), rtol=1e-9)
 
 
-def test_far_right_half_plane_zero_is_left_to_the_plant():
+def test_right_half_plane_zeros_are_left_to_the_plant_or_carried_mirrored():
     # a non-minimum-phase zero far above the band (here 3e5 rad/s against a 0.1 s rise time)
     # cannot be carried by T* (1/T* unstable) and limits nothing: it is dropped, and reported;
-    # a right-half-plane zero inside the band is still an error
-    import control
-    import numpy as np
-    import pytest
-
-    from lpv_hinf.errors import WeightError
-    from lpv_hinf.synthesis.specs import TimeSpecs
-    from lpv_hinf.synthesis.weights import zero_preserving_weights
-
+    # a well-damped (real) right-half-plane zero inside the band is no mode T* would carry:
+    # it is left to the plant and reported; the lightly damped pair is carried
     specs = TimeSpecs(0.1, 0.15, 0.05)
     w0 = 40.0
     base = np.array([1.0, 2 * 0.02 * w0, w0**2])
-    G = control.tf(np.polymul(base, [-1.0 / 3e5, 1.0]), np.polymul([1.0, 1.0], [1.0, 2 * 0.05 * 80, 80.0**2]))
-    W = zero_preserving_weights(G, specs)
+    den = np.polymul([1.0, 1.0], [1.0, 2 * 0.05 * 80, 80.0**2])
+    W = zero_preserving_weights(control.tf(np.polymul(base, [-1.0 / 3e5, 1.0]), den), specs)
     (z,) = W.params["far_rhp_zeros_not_preserved"]
     assert z[0] == pytest.approx(3e5, rel=1e-6) and z[1] == 0.0
-    near = control.tf(
-        np.polymul(base, [-1.0 / 30.0, 1.0]), np.polymul([1.0, 1.0], [1.0, 2 * 0.05 * 80, 80.0**2])
+    W = zero_preserving_weights(control.tf(np.polymul(base, [-1.0 / 30.0, 1.0]), den), specs)
+    (z,) = W.params["rhp_zeros_not_preserved"]
+    assert z == pytest.approx([30.0, 0.0], rel=1e-9)
+    assert len(W.params["preserved_zeros"]) == 2
+
+
+def test_lightly_damped_right_half_plane_pair_is_carried_mirrored():
+    # a balanced truncation of a closed velocity loop can move the anti-resonance (damping
+    # ~0.009) just across the imaginary axis (seen on random axis 5 of seed 0: 0.54 +- 34.6j);
+    # T* carries it by its magnitude, mirrored: |T*| still vanishes at 34.6 rad/s, W_T* is stable
+    specs = TimeSpecs(0.15, 0.19, 0.05)
+    zr = np.array([0.544557 + 34.635245j, 0.544557 - 34.635245j, -40.0])
+    W = zero_preserving_weights(control.tf([1.0], [1.0]), specs, plant_zeros=zr)
+    np.testing.assert_allclose(
+        sorted(np.array(W.params["rhp_zeros_mirrored"])[:, 1]), [-34.635245, 34.635245]
     )
-    with pytest.raises(WeightError, match="right half-plane"):
-        zero_preserving_weights(near, specs)
+    mirrored = -zr[0].real + 1j * zr[0].imag
+    assert abs(W.T_target(mirrored)) < 1e-9
+    assert abs(W.T_target(1j * abs(zr[0]))) < 0.05  # a notch at the zero's frequency
+    for sys in (W.WS, W.WT):
+        assert np.all(control.ss(sys).poles().real < 0)
+
+
+# The position plant of an ordinary axis (motor_inertia 4e-3, link_inertia 300, gear_ratio 120,
+# stiffness 1.2e6, damping 400, frictions 5e-3 and 3, torque constant 0.8): the zeros of the
+# order-8 truncation of its closed velocity loop, and its position specs (specs_from_axis,
+# position_specs).  Two lightly damped pairs: the anti-resonance (62.75 rad/s, damping 0.0075)
+# and the velocity controller's zeros (32.7 rad/s, damping 0.27 < preserve_damping 0.3).
+ORDINARY_POSITION_ZEROS = np.array(
+    [-1427.03353, -244.955027, -0.46768407 + 62.75290762j, -0.46768407 - 62.75290762j, -37.8952919]
+    + [-8.89263575 + 31.46735483j, -8.89263575 - 31.46735483j]
+)
+ORDINARY_POSITION_SPECS = TimeSpecs(0.10431317679085905, 0.12666600038890027, 0.05)
+
+
+def test_two_preserved_pairs_keep_the_target_rolling_off():
+    # Regression: "T*(inf) = 2.25 must lie in (0, 1)" (exit 2 of `design --axis` on that axis).
+    # The old rule put a pole at >= 1.5 beta for each further preserved zero (all below beta),
+    # multiplying T*(inf) by ~3.4 beta^2/|z|^2 per pair.  Now a further pair gets a pole pair at
+    # its own frequency, so T*(inf) = (omega_d / |z_fast|)^2 (beta / omega_f)^2 = 0.0284 here.
+    from lpv_hinf.workflow.design import DesignOptions
+
+    c = DesignOptions().position_zero_preserving
+    W = zero_preserving_weights(
+        control.tf([1.0], [1.0]), ORDINARY_POSITION_SPECS, choices=c, plant_zeros=ORDINARY_POSITION_ZEROS
+    )
+    p = W.params
+    wd = p["omega_d"]
+    expected = (wd / abs(ORDINARY_POSITION_ZEROS[2])) ** 2 / c.proper_ratio**2
+    T_inf = float(np.asarray(control.ss(W.T_target).D).reshape(()))
+    assert T_inf == pytest.approx(expected, rel=1e-9)
+    assert abs(W.T_target(0j)) == pytest.approx(1.0, rel=1e-9)
+    # both lightly damped pairs are carried (|T*| vanishes there), the well-damped zeros are not
+    for z in ORDINARY_POSITION_ZEROS[[2, 5]]:
+        assert abs(W.T_target(z)) < 1e-9
+    assert len(p["preserved_zeros"]) == 4
+    assert p["preserved_rule"] == "below_threshold" and p["proper_pair_raised_by"] == 1.0
+    # the further pair's poles sit at its natural frequency, with the dominant damping
+    assert np.abs(np.array(p["notch_poles"]) @ [1, 1j]) == pytest.approx(abs(ORDINARY_POSITION_ZEROS[5]))
+    # above the band |T*| falls toward T*(inf) (it rolls off) and the weights are valid
+    w = np.logspace(np.log10(10 * wd), 6, 50)
+    assert np.all(np.abs(W.T_target(1j * w)) <= max(abs(W.T_target(1j * 10 * wd)), 1.0))
+    for sys in (W.WS, W.WT):
+        check_weight(control.tf(sys), "W")
+
+
+def test_zeros_far_inside_the_band_raise_the_proper_pair():
+    # preserved zeros at a tenth of the dominant frequency would give T*(inf) > 1 with the proper
+    # pair at 3 beta: it moves up until T*(inf) = MAX_TARGET_HF_GAIN, and says by how much
+    from lpv_hinf.synthesis.weights import MAX_TARGET_HF_GAIN
+
+    specs = TimeSpecs(0.1, 0.15, 0.05)
+    w0 = 3.0  # omega_d is about 33 rad/s for this rise time
+    zr = np.roots([1.0, 2 * 0.01 * w0, w0**2])
+    W = zero_preserving_weights(control.tf([1.0], [1.0]), specs, plant_zeros=zr)
+    T_inf = float(np.asarray(control.ss(W.T_target).D).reshape(()))
+    assert T_inf == pytest.approx(MAX_TARGET_HF_GAIN, rel=1e-9)
+    assert W.params["proper_pair_raised_by"] > 1.0
+    assert abs(W.T_target(zr[0])) < 1e-9
+
+
+def test_heavily_damped_and_undamped_transmissions_still_give_weights(paper_axis):
+    # an anti-resonance damped above preserve_damping: the least damped pair is carried anyway;
+    # an undamped one (no shaft damping, no link friction): carried at damping MIN_PRESERVED_DAMPING
+    from lpv_hinf.synthesis.weights import MIN_PRESERVED_DAMPING
+
+    specs = specs_from_axis(paper_axis)
+    wide = paper_axis.with_(damping=2 * 0.5 * math.sqrt(paper_axis.stiffness * paper_axis.link_inertia))
+    W = zero_preserving_weights(control.tf(axis_ss(wide)[0, 0]), specs)
+    assert W.params["preserved_rule"] == "least_damped_pair"
+    z = np.array(W.params["preserved_zeros"]) @ [1, 1j]
+    assert -z[0].real / abs(z[0]) == pytest.approx(
+        0.5 + 7.86558869341982 / (2 * math.sqrt(2401201.6 * 1547)), rel=1e-3
+    )
+    bare = paper_axis.with_(damping=0.0, link_friction=0.0)
+    W = zero_preserving_weights(control.tf(axis_ss(bare)[0, 0]), specs)
+    z = np.array(W.params["preserved_zeros"]) @ [1, 1j]
+    np.testing.assert_allclose(-z.real / np.abs(z), MIN_PRESERVED_DAMPING, rtol=1e-9)
+    np.testing.assert_allclose(np.abs(z), math.sqrt(bare.stiffness / bare.link_inertia), rtol=1e-9)
+    for sys in (W.WS, W.WT):
+        check_weight(control.tf(sys), "W")

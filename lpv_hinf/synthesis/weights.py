@@ -261,7 +261,8 @@ class ZeroPreservingChoices:
         others may be cancelled harmlessly.  For the two-mass velocity plant
         this is its whole numerator, as in eq. (15); for the position plant it
         keeps the anti-resonance and drops the velocity controller's
-        well-damped zeros.
+        well-damped zeros.  When no zero is that lightly damped, the least
+        damped pair is carried (docs/weights.md, "Any axis").
 
     The defaults are the result of the spec-driven tuning on the paper axis
     (docs/weights.md; reproduced by ``lpv_hinf.workflow.tuning``).
@@ -375,6 +376,61 @@ def _check_roots(name: str, poles: np.ndarray, zeros: np.ndarray) -> None:
 #: Right-half-plane plant zeros above ``FAR_RHP_ZERO_FACTOR / rise_time`` [rad/s] are not preserved.
 FAR_RHP_ZERO_FACTOR = 1e3
 
+#: Largest high-frequency gain ``T*(inf)`` of the zero-preserving target (it must roll off).
+MAX_TARGET_HF_GAIN = 0.5
+
+#: Plant zeros on the imaginary axis (an undamped transmission) are carried by ``T*`` with this damping.
+MIN_PRESERVED_DAMPING = 1e-3
+
+
+def _preserved_zeros(zp: np.ndarray, preserve_damping: float) -> tuple[np.ndarray, str]:
+    """The plant zeros ``T*`` carries, and which rule picked them.
+
+    The zeros with a damping ratio below ``preserve_damping`` (``"below_threshold"``); when
+    there are none (a heavily damped transmission), the least damped complex pair, which is
+    still the anti-resonance (``"least_damped_pair"``); when the plant has no complex zeros
+    at all (an over-damped transmission), its two slowest zeros (``"slowest_pair"``, the whole
+    numerator of the two-mass velocity plant, as in eq. 15).  Zeros on the imaginary axis
+    get the damping :data:`MIN_PRESERVED_DAMPING` (1/T* must be stable).
+    """
+    w = np.abs(zp)
+    damp = np.where(w > 0, -zp.real / np.maximum(w, 1e-300), 1.0)
+    on_axis = (np.abs(zp.real) <= 1e-12 * np.maximum(w, 1.0)) & (w > 0)
+    if np.any(on_axis):
+        zeta = MIN_PRESERVED_DAMPING
+        moved = w * (-zeta + 1j * np.sign(zp.imag) * math.sqrt(1.0 - zeta * zeta))
+        zp = np.where(on_axis, moved, zp)
+        damp = np.where(on_axis, MIN_PRESERVED_DAMPING, damp)
+    pick = damp < preserve_damping
+    if np.any(pick):
+        return zp[pick], "below_threshold"
+    cplx = np.abs(zp.imag) > 1e-9 * np.maximum(w, 1.0)
+    if np.any(cplx):
+        i = int(np.argmin(np.where(cplx, damp, np.inf)))
+        k = int(np.argmin(np.where(cplx, np.abs(zp - np.conj(zp[i])), np.inf)))
+        return zp[[i, k]], "least_damped_pair"
+    if zp.size < 2:
+        raise WeightError(
+            "the plant has fewer than two zeros: nothing for the zero-preserving target to carry "
+            "(use the standard weights)"
+        )
+    return zp[np.argsort(w)[:2]], "slowest_pair"
+
+
+def _split_preserved(zp: np.ndarray) -> tuple[np.ndarray, list[complex]]:
+    """The fastest preserved pair (balanced by the dominant pair) and one root of each further pair."""
+    secs = sorted(sections(zp), key=lambda r: float(np.max(np.abs(r))), reverse=True)
+    head = np.asarray(secs[0], dtype=complex)
+    further: list[complex] = []
+    for r in secs[1:]:
+        r = np.asarray(r, dtype=complex)
+        if r.size != 2:
+            raise WeightError("preserved plant zeros must come in pairs")
+        further.append(complex(r[0]))
+    if head.size != 2:
+        raise WeightError("preserved plant zeros must come in pairs")
+    return head, further
+
 
 def zero_preserving_weights(
     G: control.LTI,
@@ -399,7 +455,8 @@ def zero_preserving_weights(
     ----------
     G : LTI
         SISO plant of the loop (current -> motor velocity, or the position
-        plant); its zeros must be in the open left half-plane.
+        plant).  Lightly damped right-half-plane zeros are carried mirrored, the
+        others are left to the plant (reported in ``params``).
     specs : TimeSpecs
         The rise time sets the dominant pair (unless
         ``choices.dominant_frequency_ratio`` is given).
@@ -426,19 +483,21 @@ def zero_preserving_weights(
     far_rhp = (zp.real >= 0) & (np.abs(zp) > FAR_RHP_ZERO_FACTOR / specs.rise_time)
     dropped = zp[far_rhp]
     zp = zp[~far_rhp]
-    if np.any(zp.real >= 0):
-        raise WeightError(
-            f"the plant has zeros {np.round(zp[zp.real >= 0], 6).tolist()} in the closed right half-plane: "
-            "W_T* = 1/T* would be unstable"
-        )
+    # Right-half-plane zeros inside the band.  T* carries a zero by its magnitude only
+    # (|T*(jw)|, which is all a weight does in the H-infinity norm), so a lightly damped pair
+    # just right of the imaginary axis is carried mirrored into the left half-plane: such
+    # pairs appear where a model reduction moves the anti-resonance of a closed velocity loop
+    # (damping ~0.01) across the axis, within its own error.  A well-damped right-half-plane
+    # zero is not something T* would carry anyway (it is no mode the controller could cancel):
+    # it is left to the plant.  Both are reported.
+    on_axis = (np.abs(zp.real) <= 1e-12 * np.maximum(np.abs(zp), 1.0)) & (np.abs(zp.imag) > 0)
+    rhp = (zp.real >= 0) & ~on_axis
+    light = rhp & (zp.real < choices.preserve_damping * np.abs(zp))
+    mirrored_plant = zp[light]
+    left_to_plant = zp[rhp & ~light]
+    zp = np.where(light, -zp.real + 1j * zp.imag, zp)[~(rhp & ~light)]
     c = choices
-    damp = np.where(np.abs(zp) > 0, -zp.real / np.maximum(np.abs(zp), 1e-300), 1.0)
-    zp = zp[damp < c.preserve_damping]
-    if zp.size == 0:
-        raise WeightError(
-            f"the plant has no zeros with damping below {c.preserve_damping}: nothing to preserve "
-            "(use the standard weights)"
-        )
+    zp, preserved_rule = _preserved_zeros(zp, c.preserve_damping)
     zd = c.dominant_damping
     if c.dominant_frequency_ratio is not None:
         cz = zp[np.abs(zp.imag) > 1e-9 * np.maximum(np.abs(zp), 1.0)]
@@ -447,11 +506,32 @@ def zero_preserving_weights(
     else:
         wd = second_order_step_times(round(min(max(zd, 0.05), 1.0), 6))[0] / specs.rise_time
     beta = c.extra_pole_ratio * wd
+    # The fastest preserved zero pair is balanced by the dominant pair, as the plant numerator
+    # is in eq. 18; every further preserved pair (a higher-order plant numerator, e.g. the
+    # position plant with the velocity controller's lightly damped zeros) gets a well-damped
+    # pole pair at its own natural frequency.  That factor is 1 at DC and at high frequency:
+    # it carries the zero as a notch and changes nothing else, so T*(inf) stays that of the
+    # second-order numerator whatever the number of preserved zeros.
+    head, further = _split_preserved(zp)
+    notch = np.asarray(
+        [r for z in further for r in np.roots([1.0, 2 * zd * abs(z), abs(z) ** 2])], dtype=complex
+    )
     wf = c.proper_ratio * beta
+    # T*(inf) = prod|poles| / prod|zeros| (T*(0) = 1); it must lie well below 1 so that the
+    # target rolls off above the band.  Only preserved zeros far inside the band (below about
+    # omega_d / proper_ratio) push it up; the proper pair then moves up until
+    # T*(inf) = MAX_TARGET_HF_GAIN, and the factor is reported.
+    kt_hf = (wd / float(np.sqrt(np.prod(np.abs(head))))) ** 2 * (beta / wf) ** 2
+    if c.dipole_zero_ratio is not None:
+        kt_hf *= 1.0 + c.dipole_spread
+    proper_raise = 1.0
+    if kt_hf > MAX_TARGET_HF_GAIN:
+        proper_raise = math.sqrt(kt_hf / MAX_TARGET_HF_GAIN)
+        wf *= proper_raise
     F = np.roots([1.0, 2 * c.proper_damping * wf, wf**2])
     dom = np.roots([1.0, 2 * zd * wd, wd**2])
     zT = np.concatenate([zp, F])
-    pT = dom.astype(complex)
+    pT = np.concatenate([dom.astype(complex), notch])
     dip: dict[str, float] = {}
     if c.dipole_zero_ratio is not None:
         z0 = c.dipole_zero_ratio * wd
@@ -459,19 +539,10 @@ def zero_preserving_weights(
         zT = np.concatenate([zT, [-z0]])
         pT = np.concatenate([pT, [-p0]])
         dip = {"dipole_zero": z0, "dipole_pole": p0}
-    # further real poles make T* biproper (W_T* proper): two (beta, gamma of
-    # eq. 18) for the velocity plant, more for a higher-order plant numerator
-    n_extra = zT.size - pT.size
-    if n_extra < 1:
+    # the two further real poles of eq. 18 (beta, gamma) make T* biproper (W_T* proper)
+    if zT.size - pT.size != 2:
         raise WeightError("the target T* would be improper: the plant has too few zeros")
-    # beyond the two of eq. 18: one pole twice as fast as each of the fastest
-    # plant zeros (so that T* rolls off: T*(inf) < 1), then further ones at beta
-    fast = sorted(np.abs(zp), reverse=True)
-    extra_poles = [beta] * min(2, n_extra)
-    for k in range(n_extra - 2):
-        extra_poles.append(
-            max(beta * 1.5 ** (k + 1), 2.0 * float(fast[k])) if k < len(fast) else beta * 1.5 ** (k + 1)
-        )
+    extra_poles = [beta, beta]
     pT = np.concatenate([pT, -np.asarray(extra_poles, float)])
     KT = _log_gain(zT, pT)
     Tss = zpk_ss(zT, pT, KT)
@@ -507,6 +578,10 @@ def zero_preserving_weights(
         "K_T": float(KT),
         "lambda": lam,
         "mirrored_S_zeros": mirrored,
+        "preserved_zeros": [[float(z.real), float(z.imag)] for z in zp],
+        "preserved_rule": preserved_rule,
+        "notch_poles": [[float(p.real), float(p.imag)] for p in notch],
+        "proper_pair_raised_by": proper_raise,
         "disturbance_weight": None
         if Wd is None
         else {"gain": c.disturbance_gain, "corner": c.disturbance_corner_ratio * wd},
@@ -515,6 +590,16 @@ def zero_preserving_weights(
         **(
             {"far_rhp_zeros_not_preserved": [[float(z.real), float(z.imag)] for z in dropped]}
             if dropped.size
+            else {}
+        ),
+        **(
+            {"rhp_zeros_mirrored": [[float(z.real), float(z.imag)] for z in mirrored_plant]}
+            if mirrored_plant.size
+            else {}
+        ),
+        **(
+            {"rhp_zeros_not_preserved": [[float(z.real), float(z.imag)] for z in left_to_plant]}
+            if left_to_plant.size
             else {}
         ),
         "choices": c.as_dict(),
