@@ -127,3 +127,22 @@ def test_sweep_finds_a_narrow_resonance_and_agrees_with_ab13dd():
     assert peak_gain_sweep(sys)[0] == pytest.approx(peak, rel=1e-6)
     e = hinf_norm_checked(sys)
     assert e.method == "agree" and e.value == pytest.approx(peak, rel=1e-6)
+
+
+def test_current_peak_of_the_reference_step_matches_an_independent_simulation(paper_axis):
+    # the reference PI of docs/metrics.md (kp 0.8 A s/rad, ki 0.3 rad/s) with and without a
+    # setpoint weight: u/r = C F / (1 + C G) simulated by python-control on a fine grid
+    from lpv_hinf.analysis.baseline import pi_controller, setpoint_prefilter
+    from lpv_hinf.analysis.metrics import velocity_metrics
+    from lpv_hinf.model.axis import axis_ss
+
+    C = pi_controller(0.8, 0.3)
+    G = control.tf(axis_ss(paper_axis)[0, 0])
+    for F in (None, setpoint_prefilter(0.3, 0.5)):
+        m = velocity_metrics(paper_axis, C, prefilter=F)
+        u_r = control.feedback(C, G) * (1 if F is None else F)
+        t = np.linspace(0.0, 2.0, 40001)
+        _, u = control.step_response(u_r, t)
+        assert m.current_peak == pytest.approx(float(np.max(np.abs(u))), rel=1e-3)
+    # without a setpoint weight the proportional kick kp is the peak
+    assert velocity_metrics(paper_axis, C).current_peak == pytest.approx(0.8, rel=0.05)

@@ -23,7 +23,8 @@ For a loop (continuous or discrete) and its axis:
   (stays within 1 % of its peak deviation; not a fixed window, which would
   reward slow recovery), the peak deviation, the recovery time, the 10 s IAE
   for comparison with literature values, and whether the link rings (twist
-  velocity still above 5 % of its peak half a second after the step).
+  velocity still above 5 % of its peak half a second after the step);
+* the peak drive current during the reference step (``current_peak``, per unit step).
 
 All responses are computed exactly at the sample instants (eigen-decomposition
 of the closed loop, or a zero-order-hold recursion when its eigenvectors are
@@ -146,6 +147,8 @@ class LoopMetrics:
     load_recovered: bool = False
     load_iae_10s: float = math.inf
     horizon: float = math.nan
+    #: peak |drive current| during the unit reference step [A per rad/s (velocity loop) or per rad]
+    current_peak: float = math.inf
 
     def as_dict(self) -> dict:
         d = {}
@@ -528,6 +531,7 @@ def loop_metrics(
     y = step_response(sys, 0, t)
     motor = step_metrics(t, y[im])
     link = step_metrics(t, y[il])
+    current_peak = float(np.max(np.abs(y[loop.index(current_output)])))
     dc = control.dcgain(control.ss(sys.A, sys.B[:, :1], sys.C[im : im + 1], sys.D[im : im + 1, :1], sys.dt))
     sse = abs(1.0 - float(np.real(dc)))
     S, T = _sens(loop.L)
@@ -563,6 +567,7 @@ def loop_metrics(
         load_recovered=ld.recovered,
         load_iae_10s=ld.iae_10s,
         horizon=horizon,
+        current_peak=current_peak,
     )
 
 
