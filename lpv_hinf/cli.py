@@ -10,6 +10,7 @@ message naming the problem); 3 an unexpected internal error (re-run with
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -207,7 +208,8 @@ def _design(args: argparse.Namespace) -> int:
     misses = failed(design_checks(d))
     if misses:
         for c in misses:
-            print(f"FAIL {c.describe()}", file=sys.stderr)
+            by = "" if math.isnan(c.miss) else f" (misses by {c.miss:.1%})"
+            print(f"FAIL {c.describe()}{by}", file=sys.stderr)
         if not args.allow_failures:
             print(
                 f"lpv-hinf: {len(misses)} target(s) missed (results written to {args.out}; "

@@ -96,7 +96,8 @@ def test_each_goal_fails_alone_just_past_its_limit(loop, change, goal, value, li
     bad = [c for c in checks if c.name.endswith(goal)]
     assert len(bad) == 4 and not any(c.passed for c in bad)
     assert bad[0].value == pytest.approx(value) and bad[0].limit == pytest.approx(limit)
-    assert bad[0].slack < 0  # by how much, relative to the limit
+    assert bad[0].miss == pytest.approx(abs(value - limit) / limit)  # by how much, relative to the limit
+    assert all(c.miss == 0.0 for c in checks if c.passed)
 
 
 def test_limits_are_relative_to_the_yardsticks_case_by_case():

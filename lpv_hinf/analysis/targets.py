@@ -232,6 +232,18 @@ class Check:
         scale = abs(lim) if lim != 0 else 1.0
         return (v - lim) / scale if self.relation == ">=" else (lim - v) / scale
 
+    @property
+    def miss(self) -> float:
+        """By how much a failed ``<=`` / ``>=`` check misses its limit, relative to it (0 when passed).
+
+        NaN for stability checks and for limits of 0 or infinity, where a relative miss means nothing.
+        """
+        if self.passed:
+            return 0.0
+        if self.relation not in ("<=", ">=") or self.limit == 0 or not math.isfinite(self.limit):
+            return math.nan
+        return -self.slack
+
     def where(self) -> str:
         """The point's label, or what a check without a point is about."""
         if self.point is not None:
