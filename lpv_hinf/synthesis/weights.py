@@ -444,7 +444,11 @@ def zero_preserving_weights(
     ``T*(s) = K_T N(s) F(s) Z(s) / ((s + beta)(s + gamma)(s^2 + f3 s + f4) P(s))``
     (eq. 18) with ``N`` the plant numerator (its zeros, the anti-resonance),
     ``F = s^2 + f1 s + f2`` the high-frequency pair, ``Z/P`` the optional
-    dipole, and ``K_T`` such that ``T*(0) = 1``.  Then ``S* = 1 - T*`` (eq. 19),
+    dipole, and ``K_T`` such that ``T*(0) = 1``.  ``N`` holds the lightly damped
+    zeros; when there is more than one such pair (a position plant), each pair
+    beyond the fastest one gets a pole pair at its own natural frequency in the
+    denominator, so that ``T*(inf)`` does not grow with the number of pairs
+    (docs/weights.md, "Any axis").  Then ``S* = 1 - T*`` (eq. 19),
     whose zero at the origin is cancelled by the factor ``s / (s + lambda)``:
     ``W_S* = s / ((s + lambda) S*)`` (eq. 20) and ``W_T* = 1 / T*`` (eq. 21).
     Everything is built in pole-zero form and realized as cascades of
