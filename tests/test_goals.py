@@ -100,6 +100,13 @@ def test_each_goal_fails_alone_just_past_its_limit(loop, change, goal, value, li
     assert all(c.miss == 0.0 for c in checks if c.passed)
 
 
+def test_an_unsettled_link_fails_even_against_an_unsettled_pi():
+    ref = replace(REF_PI, link=_step(0.0, ts1=300.0, settled=False))
+    v = replace(GOOD_V, link=_step(0.0, ts1=300.0, settled=False))
+    assert _failed(_checks(v=v, ref=ref)) == ["velocity/link_settling_1pct"]
+    assert goals_met(_checks(ref=ref))  # a settled design beats an unsettled PI
+
+
 def test_limits_are_relative_to_the_yardsticks_case_by_case():
     # the +30 % robust PI is worse: the same design load IAE passes there and fails at nominal
     rob = {c: ROBUST_PI if "plus30" not in c else replace(ROBUST_PI, load_iae=2.0) for c in CASES}

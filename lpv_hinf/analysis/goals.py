@@ -75,7 +75,7 @@ class _Adder:
         if rel == ">=":
             ok = v >= lim
         elif rel == "<=":
-            ok = v <= lim
+            ok = v <= lim and not math.isinf(v)  # an unbounded value (not settled) never passes
         else:
             raise ValueError(f"unknown relation {rel!r}")
         prefix = f"{self.scope}/" if self.scope else ""
@@ -158,7 +158,9 @@ def goal_checks(
     -------
     list of Check
         Names ``scope/case/loop/goal``.  A case a loop has no metrics for, or an
-        unstable loop, gives one failed ``stable`` check and no others for it.
+        unstable loop, gives one failed ``stable`` check and no others for it.  An
+        unbounded value (a response that has not settled) never passes a ``<=`` goal,
+        even against an unbounded limit.
     """
     add = _Adder(scope, point)
     for case in cases:
