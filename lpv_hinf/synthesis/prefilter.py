@@ -72,6 +72,28 @@ class PrefilterResult:
     model_settling: float
 
 
+def _drop_fast_real_roots(F: control.StateSpace, w_max: float) -> control.StateSpace:
+    """``F`` without its real poles and zeros above ``w_max`` (each factor replaced by its DC value)."""
+    tf = control.tf(F)
+    num = np.asarray(tf.num[0][0], float)
+    den = np.asarray(tf.den[0][0], float)
+    z, p = np.roots(num), np.roots(den)
+    dc = float(np.real(control.dcgain(F)))
+
+    def keep(r: np.ndarray) -> np.ndarray:
+        return r[~((np.abs(r.imag) <= 1e-9 * np.maximum(np.abs(r), 1.0)) & (np.abs(r) > w_max))]
+
+    z2, p2 = keep(z), keep(p)
+    if z2.size > p2.size:
+        return F  # would become improper: keep it as it is
+    num2 = np.real(np.poly(z2)) if z2.size else np.array([1.0])
+    den2 = np.real(np.poly(p2)) if p2.size else np.array([1.0])
+    g = np.polyval(num2, 0.0) / np.polyval(den2, 0.0)
+    if not (math.isfinite(g) and g != 0):
+        return F
+    return control.ss(control.tf(num2 * (dc / g), den2))
+
+
 def target_model(settling_time: float) -> control.StateSpace:
     """Critically damped target ``w^2 / (s + w)^2`` settling (1 %) in ``settling_time`` seconds."""
     if not (math.isfinite(settling_time) and settling_time > 0):
@@ -164,6 +186,7 @@ def model_matching_prefilter(
     effort_weight: float = 1e-3,
     tail_emphasis: float = 30.0,
     order: int = 6,
+    max_frequency: float | None = None,
     solver: str = "CLARABEL",
     backoff: float = 0.01,
 ) -> PrefilterResult:
@@ -179,6 +202,11 @@ def model_matching_prefilter(
         Largest order of the delivered ``F`` (balanced truncation of the
         H-infinity solution; its Hankel singular values decay fast, since
         ``F`` only needs to act up to the loop's bandwidth).
+    max_frequency : float, optional
+        Real poles and zeros of ``F`` faster than this [rad/s] are removed
+        with their static gain kept (``a/(s + a) -> 1``): they act far above
+        the loop's bandwidth, and in discrete time they would land next to
+        ``z = -1``.
     solver, backoff
         As :func:`lpv_hinf.synthesis.hinf.synthesize`.
 
@@ -207,6 +235,8 @@ def model_matching_prefilter(
         raise SynthesisError("the model-matching solution is not a stable prefilter")
     if full > order:
         F = control.ss(control.balred(F, order, method="truncate"))
+    if max_frequency is not None and F.nstates:
+        F = _drop_fast_real_roots(F, float(max_frequency))
     if F.nstates and np.max(np.linalg.eigvals(np.asarray(F.A, float)).real) >= 0:
         raise SynthesisError("the reduced prefilter is not stable")
     dc = float(np.real(control.dcgain(F)))

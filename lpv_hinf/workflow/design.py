@@ -33,7 +33,7 @@ from ..analysis.loops import timebase
 from ..analysis.metrics import LoopMetrics, position_metrics, velocity_metrics
 from ..errors import SpecError, SynthesisError
 from ..implement.discrete import DEFAULT_SAMPLE_TIME, discretize, sos_ss
-from ..model.axis import AxisParameters, axis_ss
+from ..model.axis import AxisParameters, anti_resonance, axis_ss
 from ..synthesis.hinf import SynthesisResult, synthesize
 from ..synthesis.load_weights import FourBlockChoices, four_block_weights
 from ..synthesis.pole_region import PoleRegion
@@ -48,7 +48,14 @@ from ..synthesis.weights import (
     zero_preserving_weights,
 )
 from .feedback_search import FeedbackBounds, search_load_gain
-from .two_dof import reference_targets, tune_velocity_prefilter
+from .two_dof import (
+    CURRENT_RATIO,
+    PositionTargets,
+    position_peak_current,
+    reference_targets,
+    tune_position_prefilter,
+    tune_velocity_prefilter,
+)
 
 __all__ = [
     "WEIGHT_FAMILIES",
@@ -466,52 +473,181 @@ def reduced_velocity_loop(
     return control.ss(control.balred(Tv, order, method="truncate"))
 
 
+#: position-loop 1 % settling goal, in periods of the anti-resonance (3 / f_ar)
+POSITION_SETTLING_PERIODS = 3.0
+#: ln(100): a mode decays to 1 % in this many time constants
+ONE_PERCENT_TIME_CONSTANTS = math.log(100.0)
+
+
+def _pi_position_peak_current(axis: AxisParameters, specs: TimeSpecs) -> float:
+    """1.5 x the peak current per rad of the reference-tuned PI + P cascade's position step."""
+    kp, ki, _ = tune_pi(axis, specs)
+    Cv = pi_controller(kp, ki)
+    k, _ = tune_position_p(axis, Cv, position_specs(specs))
+    return CURRENT_RATIO * position_peak_current(axis, Cv, control.tf([k], [1.0]), None, None)
+
+
+def _pi_position_noise_gain(axis: AxisParameters, specs: TimeSpecs, nyquist: float) -> float:
+    """Noise gain (position noise -> current) of the reference-tuned PI + P cascade."""
+    kp, ki, _ = tune_pi(axis, specs)
+    Cv = pi_controller(kp, ki)
+    k, _ = tune_position_p(axis, Cv, position_specs(specs))
+    return position_metrics(axis, Cv, control.tf([k], [1.0]), nyquist=nyquist).noise_gain
+
+
+def _four_block_position(
+    axis: AxisParameters, velocity: LoopDesign, vspecs: TimeSpecs, Gp: control.LTI, options: DesignOptions
+) -> LoopDesign:
+    """Four-block position feedback around the closed velocity loop (with its prefilter).
+
+    Same problem as the velocity loop's (:func:`_four_block_velocity`) on the position plant
+    ``T_v F_v / s``: the error weight's corner sits at 0.3 ``w_0`` (the plant integrates: no
+    integral action is asked of the controller), ``w_0`` is a quarter of the velocity loop's
+    crossover, the noise budget NOISE_BUDGET_FACTOR times the reference PI + P cascade's, and
+    the search also bounds the slowest closed-loop time constant so that every mode decays to
+    1 % within the settling goal (no creep).
+    """
+    nyq = math.pi / options.sample_time
+    budget = NOISE_BUDGET_FACTOR * _pi_position_noise_gain(axis, vspecs, nyq)
+    w0 = velocity.crossover / 4.0
+    f_ar = anti_resonance(axis)[0] / (2 * math.pi)
+    tau_max = POSITION_SETTLING_PERIODS / f_ar / ONE_PERCENT_TIME_CONSTANTS
+    ax30 = axis.with_(link_inertia=axis.link_inertia * ROBUSTNESS_INERTIA_FACTOR)
+    quick = dataclasses.replace(options, cross_check=False)
+    Fv = velocity.prefilter
+    # every closed-loop pole decays at least at 1 / tau_max (LMI region): the error weight's own
+    # pole, a pole of the generalized closed loop, sits above that rate
+    decay = 1.0 / tau_max
+    start = dataclasses.replace(options.four_block, integrator_ratio=max(0.3, 2.0 * decay / w0))
+
+    def evaluate(ch: FourBlockChoices, opts: DesignOptions = quick) -> tuple[LoopDesign, list[LoopMetrics]]:
+        W = four_block_weights(w0, budget, ch)
+        d = _synthesize_loop(
+            "position",
+            Gp,
+            W,
+            opts,
+            integrator=False,
+            far_factor=options.position_far_factor,
+            slow_cancel_tol=options.position_slow_cancel_tol,
+            pole_region=PoleRegion(min_damping=ch.min_damping, min_decay=decay),
+        )
+        ms = [
+            position_metrics(axis, velocity.continuous, d.continuous, nyquist=nyq, velocity_prefilter=Fv),
+            position_metrics(ax30, velocity.continuous, d.continuous, velocity_prefilter=Fv),
+        ]
+        return d, ms
+
+    bounds = FeedbackBounds(budget, max_time_constant=tau_max)
+    res = search_load_gain(evaluate, bounds, start=start)
+    d = res.outcome
+    if options.cross_check:
+        d = evaluate(res.choices, options)[0]
+    d.weights.params["search"] = {
+        "feasible": res.feasible,
+        "violation": res.violation,
+        "bounds": {
+            "noise_budget": budget,
+            "zeta_floor": bounds.zeta_floor,
+            "disk_margin_floor": bounds.disk_margin_floor,
+            "max_time_constant": tau_max,
+        },
+        "history": res.history,
+    }
+    return d
+
+
 def design_position(
     axis: AxisParameters,
     velocity: LoopDesign,
     specs: TimeSpecs,
     *,
     options: DesignOptions = DesignOptions(),
+    velocity_specs: TimeSpecs | None = None,
 ) -> LoopDesign:
-    """Position loop around the closed (continuous, simplified) velocity loop (paper eq. 23)."""
+    """Position loop around the closed (continuous, simplified) velocity loop (paper eq. 23).
+
+    ``velocity_specs`` (default :func:`specs_from_axis`) are those the PI yardsticks of the
+    two-degree-of-freedom targets are tuned to.
+    """
+    vspecs = velocity_specs or specs_from_axis(axis)
     shift = INTEGRATOR_SHIFT_RATIO / specs.rise_time
     Tr = reduced_velocity_loop(
         axis, velocity.continuous, order=options.position_model_order, prefilter=velocity.prefilter
     )
     Gp = control.series(Tr, control.ss(control.tf([1.0], [1.0, shift])))
     zeros = Tr.zeros()
-    # the four-block family is a velocity-loop (load-rejection) design; the position loop keeps
-    # the plant-zero-preserving weights around the closed velocity loop
-    family = "zero-preserving" if options.weights == "four-block" else options.weights
-    W = _weights(family, Gp, specs, options.position_zero_preserving, options.standard, zeros)
-    d = _synthesize_loop(
-        "position",
-        Gp,
-        W,
-        options,
-        integrator=False,
-        far_factor=options.position_far_factor,
-        slow_cancel_tol=options.position_slow_cancel_tol,
-    )
-    Kc, Kd, syn = d.continuous, d.discrete, d.synthesis
     Ts = options.sample_time
     nyq = math.pi / Ts
     Fv, Fvd = velocity.prefilter, velocity.prefilter_discrete
+    if options.weights == "four-block":
+        d = _four_block_position(axis, velocity, vspecs, Gp, options)
+    else:
+        W = _weights(options.weights, Gp, specs, options.position_zero_preserving, options.standard, zeros)
+        d = _synthesize_loop(
+            "position",
+            Gp,
+            W,
+            options,
+            integrator=False,
+            far_factor=options.position_far_factor,
+            slow_cancel_tol=options.position_slow_cancel_tol,
+        )
+    Kc, Kd, syn = d.continuous, d.discrete, d.synthesis
+    Fp = Fpd = None
+    if options.velocity_prefilter == "model-matching":
+        m0 = position_metrics(axis, velocity.continuous, Kc, nyquist=nyq, velocity_prefilter=Fv)
+        if m0.stable:
+            d.metrics["feedback"] = m0
+            ax30 = axis.with_(link_inertia=axis.link_inertia * ROBUSTNESS_INERTIA_FACTOR)
+            targets = PositionTargets(
+                POSITION_SETTLING_PERIODS / (anti_resonance(axis)[0] / (2 * math.pi)),
+                _pi_position_peak_current(axis, vspecs),
+                robust_axis=ax30 if options.evaluate_robustness else None,
+            )
+            choice = tune_position_prefilter(
+                axis, velocity.continuous, Fv, Kc, targets, nyquist=nyq, solver=options.solver
+            )
+            Fp = choice.result.prefilter
+            wm = MODEL_SETTLING_PRODUCT / choice.result.model_settling
+            d.prefilter = Fp
+            d.prefilter_sos = discretize(Fp, Ts, prewarp=min(wm, 0.9 * nyq))
+            Fpd = d.prefilter_discrete
+            d.prefilter_info = {
+                "method": "model-matching",
+                "model_settling_1pct": choice.result.model_settling,
+                "current_weight": choice.current_weight,
+                "gamma": choice.result.gamma,
+                "riccati_gamma": choice.result.riccati_gamma,
+                "full_order": choice.result.full_order,
+                "order": int(Fp.nstates),
+                "targets": {
+                    "settling_1pct": targets.settling_1pct,
+                    "peak_current": targets.peak_current,
+                    "motor_overshoot": targets.motor_overshoot,
+                    "link_overshoot": targets.link_overshoot,
+                },
+                "peak_current": choice.peak_current,
+                "meets_targets": choice.meets_targets,
+                "candidates": choice.candidates,
+            }
     d.metrics["continuous"] = position_metrics(
-        axis, velocity.continuous, Kc, nyquist=nyq, velocity_prefilter=Fv
+        axis, velocity.continuous, Kc, nyquist=nyq, velocity_prefilter=Fv, prefilter=Fp
     )
     if options.evaluate_robustness:
         d.metrics["full_order"] = position_metrics(
-            axis, velocity.continuous, syn.controller, nyquist=nyq, velocity_prefilter=Fv
+            axis, velocity.continuous, syn.controller, nyquist=nyq, velocity_prefilter=Fv, prefilter=Fp
         )
-    d.metrics["discrete"] = position_metrics(axis, velocity.discrete, Kd, Ts=Ts, velocity_prefilter=Fvd)
+    d.metrics["discrete"] = position_metrics(
+        axis, velocity.discrete, Kd, Ts=Ts, velocity_prefilter=Fvd, prefilter=Fpd
+    )
     if options.evaluate_robustness:
         ax30 = axis.with_(link_inertia=axis.link_inertia * ROBUSTNESS_INERTIA_FACTOR)
         d.metrics["continuous_plus30"] = position_metrics(
-            ax30, velocity.continuous, Kc, nyquist=nyq, velocity_prefilter=Fv
+            ax30, velocity.continuous, Kc, nyquist=nyq, velocity_prefilter=Fv, prefilter=Fp
         )
         d.metrics["discrete_plus30"] = position_metrics(
-            ax30, velocity.discrete, Kd, Ts=Ts, velocity_prefilter=Fvd
+            ax30, velocity.discrete, Kd, Ts=Ts, velocity_prefilter=Fvd, prefilter=Fpd
         )
     return d
 
@@ -693,7 +829,7 @@ def design_axis(
     except SynthesisError as exc:
         raise SynthesisError(f"velocity loop: {exc}") from None
     try:
-        pos = design_position(axis, vel, pspecs, options=options)
+        pos = design_position(axis, vel, pspecs, options=options, velocity_specs=specs)
     except SynthesisError as exc:
         raise SynthesisError(f"position loop: {exc}") from None
     base = robust = None

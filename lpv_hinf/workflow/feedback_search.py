@@ -45,6 +45,8 @@ class FeedbackBounds:
     noise_budget: float
     zeta_floor: float = 0.3
     disk_margin_floor: float = 1.0
+    #: largest slowest closed-loop time constant [s] (no creep); inf: not bounded
+    max_time_constant: float = math.inf
 
 
 @dataclass
@@ -63,11 +65,16 @@ def violation(metrics: list[LoopMetrics], nominal: LoopMetrics, bounds: Feedback
     if not all(m.stable for m in metrics):
         return math.inf
     z = min(m.zeta_min for m in metrics)
+    tau = max(m.slowest_time_constant for m in metrics)
+    creep = 0.0
+    if math.isfinite(bounds.max_time_constant):
+        creep = (tau - bounds.max_time_constant) / bounds.max_time_constant
     return max(
         0.0,
         (bounds.zeta_floor - z) / bounds.zeta_floor,
         (bounds.disk_margin_floor - nominal.disk_margin) / bounds.disk_margin_floor,
         (nominal.noise_gain - bounds.noise_budget) / bounds.noise_budget,
+        creep,
     )
 
 

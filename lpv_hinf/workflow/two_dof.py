@@ -52,6 +52,8 @@ CURRENT_RATIO = 1.5
 OVERSHOOT = 0.05
 #: target settling times tried, relative to the PI's link 1 % settling
 SETTLING_FACTORS = (0.95, 0.85, 0.75)
+#: smallest damping ratio of the prefilter's own poles (the loops' damping goal)
+PREFILTER_DAMPING = 0.3
 #: current weights tried (rho of the model-matching criterion), from light to heavy
 CURRENT_WEIGHTS = (0.1, 0.3, 1.0)
 
@@ -148,20 +150,35 @@ def _tune(
     *,
     solver: str,
     order: int,
+    max_frequency: float | None = None,
 ) -> PrefilterChoice:
-    """Scan link targets and current weights; ``judge(F) -> (miss, settling, metrics, peak current)``."""
+    """Scan link targets and current weights; ``judge(F) -> (miss, settling, metrics, peak current)``.
+
+    A candidate whose own poles are damped less than ``PREFILTER_DAMPING`` (the loop's damping
+    goal) counts as missing by the shortfall: a prefilter that inverts a lightly damped mode
+    would ring in the reference response of a slightly different axis.
+    """
     best: tuple[float, float, PrefilterChoice] | None = None  # (miss, settling, choice)
     n = 0
     for factor in SETTLING_FACTORS:
         for rho in CURRENT_WEIGHTS:
             try:
                 res = model_matching_prefilter(
-                    R, factor * base_settling, current_weight=rho, order=order, solver=solver
+                    R,
+                    factor * base_settling,
+                    current_weight=rho,
+                    order=order,
+                    solver=solver,
+                    max_frequency=max_frequency,
                 )
             except SynthesisError:
                 continue
             n += 1
             miss, settle, m, ipk = judge(res.prefilter)
+            pf = np.linalg.eigvals(np.asarray(res.prefilter.A, float)) if res.prefilter.nstates else []
+            if len(pf):
+                zf = float(np.min(-np.real(pf) / np.maximum(np.abs(pf), 1e-300)))
+                miss = max(miss, (PREFILTER_DAMPING - zf) / PREFILTER_DAMPING)
             choice = PrefilterChoice(res, rho, m, ipk, targets, miss == 0.0, n)
             if best is None or (miss, settle) < (best[0], best[1]):
                 best = (miss, settle, choice)
@@ -185,6 +202,8 @@ def tune_velocity_prefilter(
     order: int = 8,
 ) -> PrefilterChoice:
     """The prefilter for the feedback ``Cv`` that meets ``targets`` fastest, or comes closest.
+
+    With ``nyquist``, real prefilter roots above a fifth of it are removed (DC kept).
 
     Every candidate is judged at the nominal axis and, when ``targets`` has a
     ``robust_axis``, on that one too (the worse of the two counts).  Tries the
@@ -219,6 +238,7 @@ def tune_velocity_prefilter(
         targets,
         solver=solver,
         order=order,
+        max_frequency=None if nyquist is None else 0.2 * nyquist,
     )
 
 
@@ -297,4 +317,13 @@ def tune_position_prefilter(
         )
         return miss, settle, m, ipk
 
-    return _tune(R, targets.settling_1pct, targets.peak_current, judge, targets, solver=solver, order=order)
+    return _tune(
+        R,
+        targets.settling_1pct,
+        targets.peak_current,
+        judge,
+        targets,
+        solver=solver,
+        order=order,
+        max_frequency=None if nyquist is None else 0.2 * nyquist,
+    )
