@@ -34,6 +34,7 @@ import numpy as np
 from ..errors import SynthesisError
 from .genplant import GeneralizedPlant
 from .hinf import synthesize
+from .pole_region import PoleRegion
 
 __all__ = [
     "MODEL_SETTLING_PRODUCT",
@@ -187,6 +188,7 @@ def model_matching_prefilter(
     tail_emphasis: float = 30.0,
     order: int = 6,
     max_frequency: float | None = None,
+    min_damping: float | None = None,
     solver: str = "CLARABEL",
     backoff: float = 0.01,
 ) -> PrefilterResult:
@@ -207,6 +209,11 @@ def model_matching_prefilter(
         with their static gain kept (``a/(s + a) -> 1``): they act far above
         the loop's bandwidth, and in discrete time they would land next to
         ``z = -1``.
+    min_damping : float, optional
+        Impose this damping on every pole of the model-matching closed loop
+        (an LMI region, :func:`lpv_hinf.synthesis.hinf.synthesize`): the
+        loop's own poles are fixed there, so it must not exceed their damping;
+        it keeps ``F`` from inverting a lightly damped mode.
     solver, backoff
         As :func:`lpv_hinf.synthesis.hinf.synthesize`.
 
@@ -228,7 +235,8 @@ def model_matching_prefilter(
         effort_weight=effort_weight,
         tail_emphasis=tail_emphasis,
     )
-    syn = synthesize(gp, solver=solver, backoff=backoff)
+    region = None if min_damping is None else PoleRegion(min_damping=float(min_damping))
+    syn = synthesize(gp, solver=solver, backoff=max(backoff, 0.05) if region else backoff, pole_region=region)
     F = control.ss(syn.controller)
     full = int(F.nstates)
     if full and np.max(np.linalg.eigvals(np.asarray(F.A, float)).real) >= 0:

@@ -52,6 +52,8 @@ CURRENT_RATIO = 1.5
 OVERSHOOT = 0.05
 #: target settling times tried, relative to the PI's link 1 % settling
 SETTLING_FACTORS = (0.95, 0.85, 0.75)
+#: largest order of the loop model the prefilter is synthesized on
+SYNTHESIS_LOOP_ORDER = 10
 #: smallest damping ratio of the prefilter's own poles (the loops' damping goal)
 PREFILTER_DAMPING = 0.3
 #: current weights tried (rho of the model-matching criterion), from light to heavy
@@ -141,6 +143,15 @@ def _miss(m: LoopMetrics, ipk: float, t: ReferenceTargets, settling: float) -> f
     )
 
 
+def _damping(sys: control.StateSpace) -> float:
+    """Smallest damping ratio of the poles of ``sys`` (1 for a static gain)."""
+    if not sys.nstates:
+        return 1.0
+    p = np.linalg.eigvals(np.asarray(sys.A, float))
+    p = p[np.abs(p) > 1e-12]
+    return float(np.min(-p.real / np.abs(p))) if p.size else 1.0
+
+
 def _tune(
     R: control.StateSpace,
     base_settling: float,
@@ -160,6 +171,12 @@ def _tune(
     """
     best: tuple[float, float, PrefilterChoice] | None = None  # (miss, settling, choice)
     n = 0
+    if R.nstates > SYNTHESIS_LOOP_ORDER:
+        # the prefilter is synthesized on a balanced truncation of the loop (its slow, nearly
+        # cancelling pole-zero pairs and fast modes carry no weight in the model matching) and
+        # judged on the full loop
+        R = control.ss(control.balred(R, SYNTHESIS_LOOP_ORDER, method="truncate"))
+    zeta_loop = _damping(R)
     for factor in SETTLING_FACTORS:
         for rho in CURRENT_WEIGHTS:
             try:
@@ -174,11 +191,23 @@ def _tune(
             except SynthesisError:
                 continue
             n += 1
+            if _damping(res.prefilter) < PREFILTER_DAMPING and zeta_loop > 0:
+                # the plain solution inverts a lightly damped mode: impose the damping by LMIs
+                try:
+                    res = model_matching_prefilter(
+                        R,
+                        factor * base_settling,
+                        current_weight=rho,
+                        order=order,
+                        solver=solver,
+                        max_frequency=max_frequency,
+                        min_damping=min(PREFILTER_DAMPING, 0.95 * zeta_loop),
+                    )
+                except SynthesisError:
+                    pass
             miss, settle, m, ipk = judge(res.prefilter)
-            pf = np.linalg.eigvals(np.asarray(res.prefilter.A, float)) if res.prefilter.nstates else []
-            if len(pf):
-                zf = float(np.min(-np.real(pf) / np.maximum(np.abs(pf), 1e-300)))
-                miss = max(miss, (PREFILTER_DAMPING - zf) / PREFILTER_DAMPING)
+            zf = _damping(res.prefilter)
+            miss = max(miss, (PREFILTER_DAMPING - zf) / PREFILTER_DAMPING)
             choice = PrefilterChoice(res, rho, m, ipk, targets, miss == 0.0, n)
             if best is None or (miss, settle) < (best[0], best[1]):
                 best = (miss, settle, choice)
