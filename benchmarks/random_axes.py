@@ -176,8 +176,9 @@ def _pct(k: int, n: int) -> str:
 def summary_md(doc: dict[str, Any]) -> str:
     recs = doc["axes"]
     n = len(recs)
+    planned = doc.get("n", n)
     quick = doc["quick"]
-    cmd = f"python benchmarks/random_axes.py{' --quick' if quick else f' --n {n}'} --seed {doc['seed']}"
+    cmd = f"python benchmarks/random_axes.py{' --quick' if quick else f' --n {planned}'} --seed {doc['seed']}"
     lines = [
         f"# Random physical axes: the goals ({'quick, ' if quick else ''}{n} axes, seed {doc['seed']})",
         "",
@@ -188,6 +189,10 @@ def summary_md(doc: dict[str, Any]) -> str:
         "0.3–10, anti-resonance and resonance damping 0.005–0.1 (`lpv_hinf.model.random_axis`); goals "
         "of `lpv_hinf.analysis.goals` in every case (continuous/discrete, nominal/+30 % link inertia).",
         "",
+    ]
+    if n < planned:
+        lines += [f"**Partial run: {n} of the {planned} planned axes finished** (the seed's first {n}).", ""]
+    lines += [
         "| share of axes | H∞ design | best PI |",
         "|---|---|---|",
         f"| designed without an error | {_pct(sum(r['status'] == 'designed' for r in recs), n)} | — |",
@@ -279,7 +284,8 @@ def main(argv: list[str] | None = None) -> int:
     options = DesignOptions(weights=args.weights)
     axes = random_axes(n, args.seed)
     t0 = time.perf_counter()
-    recs = []
+    recs: list[dict[str, Any]] = []
+    args.out.mkdir(parents=True, exist_ok=True)
     for i, axis in enumerate(axes):
         r = run_axis(i, axis, options)
         recs.append(r)
@@ -291,7 +297,17 @@ def main(argv: list[str] | None = None) -> int:
             f"{state}{extra} in {r['elapsed_s']:.1f} s",
             flush=True,
         )
-    doc = {
+        # written after every axis, so a run stopped early still leaves its finished axes
+        doc = _document(args, n, recs, time.perf_counter() - t0)
+        _write(args.out, doc)
+    k, m = doc["shares"]["goals_met"]
+    print(f"every goal holds on {k} of {m} axes; wrote {args.out / 'random_axes.json'} and random_axes.md")
+    return 0
+
+
+def _document(args: argparse.Namespace, n: int, recs: list[dict[str, Any]], elapsed: float) -> dict[str, Any]:
+    """The result document of the axes finished so far (``n`` planned)."""
+    return {
         "benchmark": "random_axes",
         "version": __version__,
         "git_commit": _git_commit(),
@@ -299,21 +315,21 @@ def main(argv: list[str] | None = None) -> int:
         "machine": {"python": sys.version.split()[0], "platform": platform.platform()},
         "quick": bool(args.quick),
         "n": n,
+        "completed": len(recs),
         "seed": args.seed,
         "weights": args.weights,
-        "elapsed_s": time.perf_counter() - t0,
+        "elapsed_s": elapsed,
         "shares": {
             k: _share(recs, k)
             for k in ("goals_met", "velocity_goals_met", "pi_velocity_goals_met", "pi_cascade_goals_met")
         },
         "axes": recs,
     }
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "random_axes.json").write_text(json.dumps(_clean(doc), indent=1, allow_nan=False))
-    (args.out / "random_axes.md").write_text(summary_md(doc))
-    k, m = doc["shares"]["goals_met"]
-    print(f"every goal holds on {k} of {m} axes; wrote {args.out / 'random_axes.json'} and random_axes.md")
-    return 0
+
+
+def _write(out: Path, doc: dict[str, Any]) -> None:
+    (out / "random_axes.json").write_text(json.dumps(_clean(doc), indent=1, allow_nan=False))
+    (out / "random_axes.md").write_text(summary_md(doc))
 
 
 def _git_commit() -> str | None:
