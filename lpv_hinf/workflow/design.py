@@ -31,7 +31,7 @@ from ..analysis.baseline import (
 )
 from ..analysis.loops import timebase
 from ..analysis.metrics import LoopMetrics, position_metrics, velocity_metrics
-from ..errors import SpecError, SynthesisError
+from ..errors import LpvHinfError, SpecError, SynthesisError
 from ..implement.discrete import DEFAULT_SAMPLE_TIME, discretize, sos_ss
 from ..model.axis import AxisParameters, anti_resonance, axis_ss
 from ..synthesis.hinf import SynthesisResult, synthesize
@@ -320,6 +320,49 @@ def _synthesize_loop(
     return LoopDesign(name, W, syn, simp, Kc, sos_ss(sos, options.sample_time), sos, wc)
 
 
+def _synthesize_in_region(
+    name: str, G: control.LTI, W: WeightSet, options: DesignOptions, region: PoleRegion, **kw: Any
+) -> LoopDesign:
+    """:func:`_synthesize_loop` with the damping region, or without it when no solver manages it.
+
+    The region-constrained SDP fails on some axes (every solver, every back-off); the plain
+    four-block problem (Riccati central controller) still gives a controller, whose damping
+    the search then judges like any other candidate (``info["region"]`` records the fallback).
+    """
+    try:
+        return _synthesize_loop(name, G, W, options, pole_region=region, **kw)
+    except SynthesisError as exc:
+        d = _synthesize_loop(name, G, W, options, **kw)
+        d.synthesis.info["region"] = {
+            "fallback": "no region-constrained controller",
+            "reason": str(exc)[:300],
+        }
+        return d
+
+
+def _attach_prefilter(d: LoopDesign, choice: Any, Ts: float, targets: dict[str, float]) -> control.LTI:
+    """Put the chosen prefilter on the loop: continuous F, Tustin sections, design.json record."""
+    F = choice.result.prefilter
+    nyq = math.pi / Ts
+    wm = MODEL_SETTLING_PRODUCT / choice.result.model_settling
+    d.prefilter = F
+    d.prefilter_sos = discretize(F, Ts, prewarp=min(wm, 0.9 * nyq))
+    d.prefilter_info = {
+        "method": "model-matching",
+        "model_settling_1pct": choice.result.model_settling,
+        "current_weight": choice.current_weight,
+        "gamma": choice.result.gamma,
+        "riccati_gamma": choice.result.riccati_gamma,
+        "full_order": choice.result.full_order,
+        "order": int(F.nstates),
+        "targets": targets,
+        "peak_current": choice.peak_current,
+        "meets_targets": choice.meets_targets,
+        "candidates": choice.candidates,
+    }
+    return F
+
+
 def rigid_body_bandwidth(axis: AxisParameters) -> float:
     """``Kt / (J_m + J_l / K_r^2)`` [rad/s]: the crossover of a unit proportional gain on the rigid axis."""
     return axis.torque_constant / (axis.motor_inertia + axis.link_inertia / axis.gear_ratio**2)
@@ -343,21 +386,26 @@ def _four_block_velocity(
 
     def evaluate(ch: FourBlockChoices, opts: DesignOptions = quick) -> tuple[LoopDesign, list[LoopMetrics]]:
         W = four_block_weights(w0, budget, ch)
-        d = _synthesize_loop(
+        d = _synthesize_in_region(
             "velocity",
             G,
             W,
             opts,
+            PoleRegion(min_damping=ch.min_damping),
             integrator=True,
             far_factor=options.far_factor,
-            pole_region=PoleRegion(min_damping=ch.min_damping),
         )
         return d, [velocity_metrics(axis, d.continuous, nyquist=nyq), velocity_metrics(ax30, d.continuous)]
 
     res = search_load_gain(evaluate, FeedbackBounds(budget), start=options.four_block)
     d = res.outcome
     if options.cross_check:
-        d = evaluate(res.choices, options)[0]
+        # the same candidate again, with the Riccati cross-check; the search's own controller
+        # is kept when this second solve fails (the region SDP is not always reproducible)
+        try:
+            d = evaluate(res.choices, options)[0]
+        except LpvHinfError:
+            d.synthesis.info["cross_check"] = "second synthesis failed; the search's controller is delivered"
     d.weights.params["search"] = {
         "feasible": res.feasible,
         "violation": res.violation,
@@ -390,29 +438,18 @@ def design_velocity(
                 axis, specs, nyquist=nyq, robust_axis=ax30 if options.evaluate_robustness else None
             )
             choice = tune_velocity_prefilter(axis, Kc, targets, nyquist=nyq, solver=options.solver)
-            F = choice.result.prefilter
-            wm = MODEL_SETTLING_PRODUCT / choice.result.model_settling
-            d.prefilter = F
-            d.prefilter_sos = discretize(F, Ts, prewarp=min(wm, 0.9 * nyq))
-            Fd = d.prefilter_discrete
-            d.prefilter_info = {
-                "method": "model-matching",
-                "model_settling_1pct": choice.result.model_settling,
-                "current_weight": choice.current_weight,
-                "gamma": choice.result.gamma,
-                "riccati_gamma": choice.result.riccati_gamma,
-                "full_order": choice.result.full_order,
-                "order": int(F.nstates),
-                "targets": {
-                    "link_settling_1pct_plus30": choice.targets.robust_link_settling_1pct,
-                    "link_settling_1pct": choice.targets.link_settling_1pct,
-                    "peak_current": choice.targets.peak_current,
-                    "overshoot": choice.targets.overshoot,
+            F = _attach_prefilter(
+                d,
+                choice,
+                Ts,
+                {
+                    "link_settling_1pct_plus30": targets.robust_link_settling_1pct,
+                    "link_settling_1pct": targets.link_settling_1pct,
+                    "peak_current": targets.peak_current,
+                    "overshoot": targets.overshoot,
                 },
-                "peak_current": choice.peak_current,
-                "meets_targets": choice.meets_targets,
-                "candidates": choice.candidates,
-            }
+            )
+            Fd = d.prefilter_discrete
     if F is not None:
         # the feedback alone (F = 1): damping, robustness and noise are its figures, and the
         # robust-PI yardstick is held to them (the prefilter's own poles are outside the loop)
@@ -522,15 +559,15 @@ def _four_block_position(
 
     def evaluate(ch: FourBlockChoices, opts: DesignOptions = quick) -> tuple[LoopDesign, list[LoopMetrics]]:
         W = four_block_weights(w0, budget, ch)
-        d = _synthesize_loop(
+        d = _synthesize_in_region(
             "position",
             Gp,
             W,
             opts,
+            PoleRegion(min_damping=ch.min_damping, min_decay=decay),
             integrator=False,
             far_factor=options.position_far_factor,
             slow_cancel_tol=options.position_slow_cancel_tol,
-            pole_region=PoleRegion(min_damping=ch.min_damping, min_decay=decay),
         )
         ms = [
             position_metrics(axis, velocity.continuous, d.continuous, nyquist=nyq, velocity_prefilter=Fv),
@@ -542,7 +579,12 @@ def _four_block_position(
     res = search_load_gain(evaluate, bounds, start=start)
     d = res.outcome
     if options.cross_check:
-        d = evaluate(res.choices, options)[0]
+        # the same candidate again, with the Riccati cross-check; the search's own controller
+        # is kept when this second solve fails (the region SDP is not always reproducible)
+        try:
+            d = evaluate(res.choices, options)[0]
+        except LpvHinfError:
+            d.synthesis.info["cross_check"] = "second synthesis failed; the search's controller is delivered"
     d.weights.params["search"] = {
         "feasible": res.feasible,
         "violation": res.violation,
@@ -608,29 +650,18 @@ def design_position(
             choice = tune_position_prefilter(
                 axis, velocity.continuous, Fv, Kc, targets, nyquist=nyq, solver=options.solver
             )
-            Fp = choice.result.prefilter
-            wm = MODEL_SETTLING_PRODUCT / choice.result.model_settling
-            d.prefilter = Fp
-            d.prefilter_sos = discretize(Fp, Ts, prewarp=min(wm, 0.9 * nyq))
-            Fpd = d.prefilter_discrete
-            d.prefilter_info = {
-                "method": "model-matching",
-                "model_settling_1pct": choice.result.model_settling,
-                "current_weight": choice.current_weight,
-                "gamma": choice.result.gamma,
-                "riccati_gamma": choice.result.riccati_gamma,
-                "full_order": choice.result.full_order,
-                "order": int(Fp.nstates),
-                "targets": {
+            Fp = _attach_prefilter(
+                d,
+                choice,
+                Ts,
+                {
                     "settling_1pct": targets.settling_1pct,
                     "peak_current": targets.peak_current,
                     "motor_overshoot": targets.motor_overshoot,
                     "link_overshoot": targets.link_overshoot,
                 },
-                "peak_current": choice.peak_current,
-                "meets_targets": choice.meets_targets,
-                "candidates": choice.candidates,
-            }
+            )
+            Fpd = d.prefilter_discrete
     d.metrics["continuous"] = position_metrics(
         axis, velocity.continuous, Kc, nyquist=nyq, velocity_prefilter=Fv, prefilter=Fp
     )

@@ -179,30 +179,27 @@ def _tune(
     zeta_loop = _damping(R)
     for factor in SETTLING_FACTORS:
         for rho in CURRENT_WEIGHTS:
-            try:
-                res = model_matching_prefilter(
+
+            def synth(min_damping: float | None = None) -> PrefilterResult:
+                return model_matching_prefilter(
                     R,
-                    factor * base_settling,
-                    current_weight=rho,
+                    factor * base_settling,  # noqa: B023 (called within this iteration)
+                    current_weight=rho,  # noqa: B023
                     order=order,
                     solver=solver,
                     max_frequency=max_frequency,
+                    min_damping=min_damping,
                 )
+
+            try:
+                res = synth()
             except SynthesisError:
                 continue
             n += 1
             if _damping(res.prefilter) < PREFILTER_DAMPING and zeta_loop > 0:
                 # the plain solution inverts a lightly damped mode: impose the damping by LMIs
                 try:
-                    res = model_matching_prefilter(
-                        R,
-                        factor * base_settling,
-                        current_weight=rho,
-                        order=order,
-                        solver=solver,
-                        max_frequency=max_frequency,
-                        min_damping=min(PREFILTER_DAMPING, 0.95 * zeta_loop),
-                    )
+                    res = synth(min(PREFILTER_DAMPING, 0.95 * zeta_loop))
                 except SynthesisError:
                     pass
             miss, settle, m, ipk = judge(res.prefilter)
