@@ -103,7 +103,9 @@ def search_load_gain(
         When no candidate could be synthesized at all.
     """
     history: list[dict[str, float]] = []
-    cache: dict[float, tuple[float, float, Any]] = {}  # log k -> (violation, iae, outcome)
+    cache: dict[
+        float, tuple[float, float, Any, FourBlockChoices]
+    ] = {}  # log k -> (violation, iae, outcome, choices)
 
     def run(lk: float) -> None:
         key = round(lk, 9)
@@ -113,12 +115,12 @@ def search_load_gain(
         try:
             outcome, ms = evaluate(ch)
         except LpvHinfError as exc:
-            cache[key] = (math.inf, math.inf, None)
+            cache[key] = (math.inf, math.inf, None, ch)
             history.append({"load_gain": ch.load_gain, "error": str(exc)[:200]})  # type: ignore[dict-item]
             return
         v = violation(ms, ms[0], bounds)
         iae = ms[0].load_iae if ms[0].stable else math.inf
-        cache[key] = (v, iae, outcome)
+        cache[key] = (v, iae, outcome, ch)
         history.append(
             {
                 "load_gain": ch.load_gain,
@@ -154,7 +156,5 @@ def search_load_gain(
     if k is None:
         reasons = "; ".join(sorted({h.get("error", "") for h in history if "error" in h})[:3])
         raise LpvHinfError(f"no four-block feedback could be synthesized on this axis ({reasons})")
-    v, _, outcome = cache[k]
-    return SearchResult(
-        dataclasses.replace(start, load_gain=float(math.exp(k))), outcome, v == 0.0, v, history
-    )
+    v, _, outcome, ch = cache[k]
+    return SearchResult(ch, outcome, v == 0.0, v, history)
