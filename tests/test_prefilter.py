@@ -24,7 +24,7 @@ from lpv_hinf.examples import load_example
 from lpv_hinf.implement.discrete import discretize, sos_ss
 from lpv_hinf.synthesis.prefilter import MODEL_SETTLING_PRODUCT, model_matching_prefilter, target_model
 from lpv_hinf.workflow.design import DesignOptions
-from lpv_hinf.workflow.two_dof import ReferenceTargets, peak_current, tune_velocity_prefilter
+from lpv_hinf.workflow.two_dof import ReferenceTargets, tune_velocity_prefilter
 
 AXIS = load_example("paper").axis
 ROBUST_PI = (0.8183, 4.081)  # the robust PI of the paper axis (tests/test_design_paper.py)
@@ -76,14 +76,14 @@ def test_prefilter_of_the_robust_pi_meets_reference_targets_of_the_reference_pi(
     C = pi_controller(*ROBUST_PI)
     assert velocity_metrics(AXIS, C).link.settling_time_1pct > 0.6
     ref_pi = pi_controller(0.8677, 0.2723)
-    targets = ReferenceTargets(0.1564, 1.5 * peak_current(AXIS, ref_pi))
+    targets = ReferenceTargets(0.1564, 1.5 * velocity_metrics(AXIS, ref_pi).current_peak)
     choice = tune_velocity_prefilter(AXIS, C, targets)
     F = choice.result.prefilter
     m = velocity_metrics(AXIS, C, prefilter=F)
     assert choice.meets_targets
     assert m.link.settling_time_1pct <= 0.1564
     assert m.link.overshoot <= 0.05 and m.motor.overshoot <= 0.05
-    assert peak_current(AXIS, C, F) <= targets.peak_current
+    assert m.current_peak <= targets.peak_current
     # feedback figures untouched by the prefilter: same load response
     m1 = velocity_metrics(AXIS, C)
     assert m.load_iae == pytest.approx(m1.load_iae, rel=1e-9)

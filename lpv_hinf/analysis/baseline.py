@@ -28,6 +28,7 @@ yardstick for the H-infinity design's load-disturbance rejection.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -111,6 +112,7 @@ def _reference_cost(loop, ref: str, link: str, specs: TimeSpecs, zeta_floor: flo
     return itae / t_end + pen
 
 
+@functools.lru_cache(maxsize=64)
 def tune_pi(
     axis: AxisParameters,
     specs: TimeSpecs,
@@ -122,6 +124,9 @@ def tune_pi(
 
     The start point puts the rigid-body crossover ``kp Kt / (Jm + Jl/Kr^2)`` at
     the target bandwidth ``2.2 / rise_time`` and the PI zero a decade below it.
+    The result is a pure function of its (hashable) arguments and is cached: one
+    design asks for the same axis's reference PI several times (its noise budget, the
+    prefilter targets, the position yardstick and the baseline).
 
     Returns
     -------

@@ -35,6 +35,7 @@ from ..errors import SynthesisError
 from .genplant import GeneralizedPlant
 from .hinf import synthesize
 from .pole_region import PoleRegion
+from .reduce import from_zpk, zpk
 
 __all__ = [
     "MODEL_SETTLING_PRODUCT",
@@ -75,10 +76,7 @@ class PrefilterResult:
 
 def _drop_fast_real_roots(F: control.StateSpace, w_max: float) -> control.StateSpace:
     """``F`` without its real poles and zeros above ``w_max`` (each factor replaced by its DC value)."""
-    tf = control.tf(F)
-    num = np.asarray(tf.num[0][0], float)
-    den = np.asarray(tf.den[0][0], float)
-    z, p = np.roots(num), np.roots(den)
+    z, p, _ = zpk(F)
     dc = float(np.real(control.dcgain(F)))
 
     def keep(r: np.ndarray) -> np.ndarray:
@@ -87,12 +85,10 @@ def _drop_fast_real_roots(F: control.StateSpace, w_max: float) -> control.StateS
     z2, p2 = keep(z), keep(p)
     if z2.size > p2.size:
         return F  # would become improper: keep it as it is
-    num2 = np.real(np.poly(z2)) if z2.size else np.array([1.0])
-    den2 = np.real(np.poly(p2)) if p2.size else np.array([1.0])
-    g = np.polyval(num2, 0.0) / np.polyval(den2, 0.0)
+    g = float(np.real(np.prod(-z2) / np.prod(-p2)))  # static gain of prod(s - z) / prod(s - p)
     if not (math.isfinite(g) and g != 0):
         return F
-    return control.ss(control.tf(num2 * (dc / g), den2))
+    return control.ss(from_zpk(z2, p2, dc / g))
 
 
 def target_model(settling_time: float) -> control.StateSpace:

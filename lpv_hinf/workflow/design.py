@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -51,7 +52,6 @@ from .feedback_search import FeedbackBounds, search_load_gain
 from .two_dof import (
     CURRENT_RATIO,
     PositionTargets,
-    position_peak_current,
     reference_targets,
     tune_position_prefilter,
     tune_velocity_prefilter,
@@ -356,7 +356,7 @@ def _attach_prefilter(d: LoopDesign, choice: Any, Ts: float, targets: dict[str, 
         "full_order": choice.result.full_order,
         "order": int(F.nstates),
         "targets": targets,
-        "peak_current": choice.peak_current,
+        "peak_current": choice.metrics.current_peak,
         "meets_targets": choice.meets_targets,
         "candidates": choice.candidates,
     }
@@ -380,8 +380,6 @@ def _four_block_velocity(
     w0 = rigid_body_bandwidth(axis)
     ax30 = axis.with_(link_inertia=axis.link_inertia * ROBUSTNESS_INERTIA_FACTOR)
 
-    # candidates without the Riccati cross-check (it costs more than the LMIs here); the chosen
-    # one is synthesized again with it
     quick = dataclasses.replace(options, cross_check=False)
 
     def evaluate(ch: FourBlockChoices, opts: DesignOptions = quick) -> tuple[LoopDesign, list[LoopMetrics]]:
@@ -397,22 +395,7 @@ def _four_block_velocity(
         )
         return d, [velocity_metrics(axis, d.continuous, nyquist=nyq), velocity_metrics(ax30, d.continuous)]
 
-    res = search_load_gain(evaluate, FeedbackBounds(budget), start=options.four_block)
-    d = res.outcome
-    if options.cross_check:
-        # the same candidate again, with the Riccati cross-check; the search's own controller
-        # is kept when this second solve fails (the region SDP is not always reproducible)
-        try:
-            d = evaluate(res.choices, options)[0]
-        except LpvHinfError:
-            d.synthesis.info["cross_check"] = "second synthesis failed; the search's controller is delivered"
-    d.weights.params["search"] = {
-        "feasible": res.feasible,
-        "violation": res.violation,
-        "bounds": {"noise_budget": budget, "zeta_floor": 0.3, "disk_margin_floor": 1.0},
-        "history": res.history,
-    }
-    return d
+    return _search_four_block(evaluate, FeedbackBounds(budget), options.four_block, options)
 
 
 def design_velocity(
@@ -516,24 +499,49 @@ POSITION_SETTLING_PERIODS = 3.0
 ONE_PERCENT_TIME_CONSTANTS = math.log(100.0)
 
 
-def _pi_position_peak_current(axis: AxisParameters, specs: TimeSpecs) -> float:
-    """1.5 x the peak current per rad of the reference-tuned PI + P cascade's position step."""
+def _reference_cascade_metrics(axis: AxisParameters, specs: TimeSpecs, nyquist: float) -> LoopMetrics:
+    """Position-loop metrics of the reference-tuned PI + P cascade (noise gain, peak current, ...)."""
     kp, ki, _ = tune_pi(axis, specs)
     Cv = pi_controller(kp, ki)
     k, _ = tune_position_p(axis, Cv, position_specs(specs))
-    return CURRENT_RATIO * position_peak_current(axis, Cv, control.tf([k], [1.0]), None, None)
+    return position_metrics(axis, Cv, control.tf([k], [1.0]), nyquist=nyquist)
 
 
-def _pi_position_noise_gain(axis: AxisParameters, specs: TimeSpecs, nyquist: float) -> float:
-    """Noise gain (position noise -> current) of the reference-tuned PI + P cascade."""
-    kp, ki, _ = tune_pi(axis, specs)
-    Cv = pi_controller(kp, ki)
-    k, _ = tune_position_p(axis, Cv, position_specs(specs))
-    return position_metrics(axis, Cv, control.tf([k], [1.0]), nyquist=nyquist).noise_gain
+def _search_four_block(
+    evaluate: Callable[..., tuple[LoopDesign, list[LoopMetrics]]],
+    bounds: FeedbackBounds,
+    start: FourBlockChoices,
+    options: DesignOptions,
+) -> LoopDesign:
+    """Run the load-gain search, re-synthesize the chosen candidate with the cross-check, record it.
+
+    ``evaluate(choices)`` synthesizes without the Riccati cross-check (it costs more than the
+    LMIs here); ``evaluate(choices, options)`` with the caller's options.  The search's own
+    controller is kept when that second solve fails (the region SDP is not always
+    reproducible).
+    """
+    res = search_load_gain(evaluate, bounds, start=start)
+    d = res.outcome
+    if options.cross_check:
+        try:
+            d = evaluate(res.choices, options)[0]
+        except LpvHinfError:
+            d.synthesis.info["cross_check"] = "second synthesis failed; the search's controller is delivered"
+    d.weights.params["search"] = {
+        "feasible": res.feasible,
+        "violation": res.violation,
+        "bounds": dataclasses.asdict(bounds),
+        "history": res.history,
+    }
+    return d
 
 
 def _four_block_position(
-    axis: AxisParameters, velocity: LoopDesign, vspecs: TimeSpecs, Gp: control.LTI, options: DesignOptions
+    axis: AxisParameters,
+    velocity: LoopDesign,
+    cascade_noise_gain: float,
+    Gp: control.LTI,
+    options: DesignOptions,
 ) -> LoopDesign:
     """Four-block position feedback around the closed velocity loop (with its prefilter).
 
@@ -545,7 +553,7 @@ def _four_block_position(
     1 % within the settling goal (no creep).
     """
     nyq = math.pi / options.sample_time
-    budget = NOISE_BUDGET_FACTOR * _pi_position_noise_gain(axis, vspecs, nyq)
+    budget = NOISE_BUDGET_FACTOR * cascade_noise_gain
     w0 = velocity.crossover / 4.0
     f_ar = anti_resonance(axis)[0] / (2 * math.pi)
     tau_max = POSITION_SETTLING_PERIODS / f_ar / ONE_PERCENT_TIME_CONSTANTS
@@ -575,28 +583,7 @@ def _four_block_position(
         ]
         return d, ms
 
-    bounds = FeedbackBounds(budget, max_time_constant=tau_max)
-    res = search_load_gain(evaluate, bounds, start=start)
-    d = res.outcome
-    if options.cross_check:
-        # the same candidate again, with the Riccati cross-check; the search's own controller
-        # is kept when this second solve fails (the region SDP is not always reproducible)
-        try:
-            d = evaluate(res.choices, options)[0]
-        except LpvHinfError:
-            d.synthesis.info["cross_check"] = "second synthesis failed; the search's controller is delivered"
-    d.weights.params["search"] = {
-        "feasible": res.feasible,
-        "violation": res.violation,
-        "bounds": {
-            "noise_budget": budget,
-            "zeta_floor": bounds.zeta_floor,
-            "disk_margin_floor": bounds.disk_margin_floor,
-            "max_time_constant": tau_max,
-        },
-        "history": res.history,
-    }
-    return d
+    return _search_four_block(evaluate, FeedbackBounds(budget, max_time_constant=tau_max), start, options)
 
 
 def design_position(
@@ -622,8 +609,11 @@ def design_position(
     Ts = options.sample_time
     nyq = math.pi / Ts
     Fv, Fvd = velocity.prefilter, velocity.prefilter_discrete
+    cascade = None  # the reference PI + P cascade, the yardstick of both position degrees of freedom
+    if options.weights == "four-block" or options.velocity_prefilter == "model-matching":
+        cascade = _reference_cascade_metrics(axis, vspecs, nyq)
     if options.weights == "four-block":
-        d = _four_block_position(axis, velocity, vspecs, Gp, options)
+        d = _four_block_position(axis, velocity, cascade.noise_gain, Gp, options)
     else:
         W = _weights(options.weights, Gp, specs, options.position_zero_preserving, options.standard, zeros)
         d = _synthesize_loop(
@@ -644,7 +634,7 @@ def design_position(
             ax30 = axis.with_(link_inertia=axis.link_inertia * ROBUSTNESS_INERTIA_FACTOR)
             targets = PositionTargets(
                 POSITION_SETTLING_PERIODS / (anti_resonance(axis)[0] / (2 * math.pi)),
-                _pi_position_peak_current(axis, vspecs),
+                CURRENT_RATIO * cascade.current_peak,
                 robust_axis=ax30 if options.evaluate_robustness else None,
             )
             choice = tune_position_prefilter(

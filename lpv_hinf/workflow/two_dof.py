@@ -12,6 +12,7 @@ relative to the axis: the reference-tuned PI's link 1 % settling time and
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -25,9 +26,6 @@ from ..analysis.loops import position_loop, velocity_loop
 from ..analysis.metrics import (
     LoopMetrics,
     position_metrics,
-    response_horizon,
-    step_response,
-    time_grid,
     velocity_metrics,
 )
 from ..errors import SynthesisError
@@ -38,10 +36,8 @@ from ..synthesis.specs import TimeSpecs
 __all__ = [
     "PositionTargets",
     "tune_position_prefilter",
-    "position_peak_current",
     "ReferenceTargets",
     "PrefilterChoice",
-    "peak_current",
     "reference_targets",
     "tune_velocity_prefilter",
 ]
@@ -83,19 +79,11 @@ class PrefilterChoice:
 
     result: PrefilterResult
     current_weight: float
+    #: the step with this prefilter (its ``current_peak`` is the peak current it asks for)
     metrics: LoopMetrics
-    peak_current: float
     targets: ReferenceTargets
     meets_targets: bool
     candidates: int
-
-
-def peak_current(axis: AxisParameters, Cv: control.LTI, prefilter: control.LTI | None = None) -> float:
-    """Largest |current| [A] in the response to a unit velocity-reference step [rad/s]."""
-    loop = velocity_loop(axis, Cv, prefilter=prefilter)
-    t = time_grid(loop.sys, response_horizon(loop.sys, 2.0))
-    y = step_response(loop.sys, 0, t)
-    return float(np.max(np.abs(y[loop.index("u")])))
 
 
 def reference_targets(
@@ -119,7 +107,7 @@ def reference_targets(
         mr = velocity_metrics(robust_axis, C, nyquist=nyquist)
         robust = mr.link.settling_time_1pct if mr.stable and mr.link is not None else math.inf
     return ReferenceTargets(
-        m.link.settling_time_1pct, CURRENT_RATIO * peak_current(axis, C), OVERSHOOT, robust_axis, robust
+        m.link.settling_time_1pct, CURRENT_RATIO * m.current_peak, OVERSHOOT, robust_axis, robust
     )
 
 
@@ -130,14 +118,14 @@ def _loop_r(axis: AxisParameters, Cv: control.LTI) -> control.StateSpace:
     return control.ss(s.A, s.B[:, :1], s.C[idx, :], s.D[idx, :1])
 
 
-def _miss(m: LoopMetrics, ipk: float, t: ReferenceTargets, settling: float) -> float:
+def _miss(m: LoopMetrics, t: ReferenceTargets, settling: float) -> float:
     """Relative distance to the targets (0 when all are met)."""
     if not m.stable or m.link is None or m.motor is None:
         return math.inf
     return max(
         0.0,
         (m.link.settling_time_1pct - settling) / settling,
-        (ipk - t.peak_current) / t.peak_current,
+        (m.current_peak - t.peak_current) / t.peak_current,
         (m.link.overshoot - t.overshoot) / t.overshoot,
         (m.motor.overshoot - t.overshoot) / t.overshoot,
     )
@@ -156,14 +144,16 @@ def _tune(
     R: control.StateSpace,
     base_settling: float,
     peak_limit: float,
-    judge: Callable[[control.LTI], tuple[float, float, LoopMetrics, float]],
+    judge: Callable[[control.LTI], tuple[float, float, LoopMetrics]],
     targets: Any,
     *,
     solver: str,
     order: int,
-    max_frequency: float | None = None,
+    nyquist: float | None = None,
 ) -> PrefilterChoice:
-    """Scan link targets and current weights; ``judge(F) -> (miss, settling, metrics, peak current)``.
+    """Scan link targets and current weights; ``judge(F) -> (miss, settling, metrics)``.
+
+    With ``nyquist``, real prefilter roots above a fifth of it are removed (DC kept).
 
     A candidate whose own poles are damped less than ``PREFILTER_DAMPING`` (the loop's damping
     goal) counts as missing by the shortfall: a prefilter that inverts a lightly damped mode
@@ -171,6 +161,7 @@ def _tune(
     """
     best: tuple[float, float, PrefilterChoice] | None = None  # (miss, settling, choice)
     n = 0
+    max_frequency = None if nyquist is None else 0.2 * nyquist
     if R.nstates > SYNTHESIS_LOOP_ORDER:
         # the prefilter is synthesized on a balanced truncation of the loop (its slow, nearly
         # cancelling pole-zero pairs and fast modes carry no weight in the model matching) and
@@ -202,20 +193,17 @@ def _tune(
                     res = synth(min(PREFILTER_DAMPING, 0.95 * zeta_loop))
                 except SynthesisError:
                     pass
-            miss, settle, m, ipk = judge(res.prefilter)
+            miss, settle, m = judge(res.prefilter)
             zf = _damping(res.prefilter)
             miss = max(miss, (PREFILTER_DAMPING - zf) / PREFILTER_DAMPING)
-            choice = PrefilterChoice(res, rho, m, ipk, targets, miss == 0.0, n)
+            choice = PrefilterChoice(res, rho, m, targets, miss == 0.0, n)
             if best is None or (miss, settle) < (best[0], best[1]):
                 best = (miss, settle, choice)
-            if ipk <= peak_limit:
+            if m.current_peak <= peak_limit:
                 break  # heavier current weights only slow this target down
     if best is None:
         raise SynthesisError("no reference prefilter could be synthesized for this loop")
-    c = best[2]
-    return PrefilterChoice(
-        c.result, c.current_weight, c.metrics, c.peak_current, c.targets, c.meets_targets, n
-    )
+    return dataclasses.replace(best[2], candidates=n)
 
 
 def tune_velocity_prefilter(
@@ -230,7 +218,6 @@ def tune_velocity_prefilter(
     """The prefilter for the feedback ``Cv`` that meets ``targets`` fastest, or comes closest.
 
     With ``nyquist``, real prefilter roots above a fifth of it are removed (DC kept).
-
     Every candidate is judged at the nominal axis and, when ``targets`` has a
     ``robust_axis``, on that one too (the worse of the two counts).  Tries the
     link targets ``SETTLING_FACTORS x targets.link_settling_1pct``
@@ -245,16 +232,14 @@ def tune_velocity_prefilter(
         When no candidate prefilter could be synthesized.
     """
 
-    def judge(F: control.LTI) -> tuple[float, float, LoopMetrics, float]:
+    def judge(F: control.LTI) -> tuple[float, float, LoopMetrics]:
         m = velocity_metrics(axis, Cv, prefilter=F, nyquist=nyquist)
-        ipk = peak_current(axis, Cv, F)
-        miss = _miss(m, ipk, targets, targets.link_settling_1pct)
+        miss = _miss(m, targets, targets.link_settling_1pct)
         if targets.robust_axis is not None and math.isfinite(targets.robust_link_settling_1pct):
-            ax = targets.robust_axis
-            mr = velocity_metrics(ax, Cv, prefilter=F, nyquist=nyquist)
-            miss = max(miss, _miss(mr, peak_current(ax, Cv, F), targets, targets.robust_link_settling_1pct))
+            mr = velocity_metrics(targets.robust_axis, Cv, prefilter=F, nyquist=nyquist)
+            miss = max(miss, _miss(mr, targets, targets.robust_link_settling_1pct))
         settle = m.link.settling_time_1pct if m.link is not None else math.inf
-        return miss, settle, m, ipk
+        return miss, settle, m
 
     return _tune(
         _loop_r(axis, Cv),
@@ -264,7 +249,7 @@ def tune_velocity_prefilter(
         targets,
         solver=solver,
         order=order,
-        max_frequency=None if nyquist is None else 0.2 * nyquist,
+        nyquist=nyquist,
     )
 
 
@@ -284,24 +269,14 @@ class PositionTargets:
     robust_axis: AxisParameters | None = None
 
 
-def position_peak_current(
-    axis: AxisParameters, Cv: control.LTI, Cp: control.LTI, Fv: control.LTI | None, Fp: control.LTI | None
-) -> float:
-    """Largest |current| [A] in the response to a unit position-reference step [rad]."""
-    loop = position_loop(axis, Cv, Cp, prefilter=Fp, velocity_prefilter=Fv)
-    t = time_grid(loop.sys, response_horizon(loop.sys, 3.0))
-    y = step_response(loop.sys, 0, t)
-    return float(np.max(np.abs(y[loop.index("current")])))
-
-
-def _position_miss(m: LoopMetrics, ipk: float, t: PositionTargets) -> float:
+def _position_miss(m: LoopMetrics, t: PositionTargets) -> float:
     if not m.stable or m.link is None or m.motor is None:
         return math.inf
     settle = max(m.link.settling_time_1pct, m.motor.settling_time_1pct)
     return max(
         0.0,
         (settle - t.settling_1pct) / t.settling_1pct,
-        (ipk - t.peak_current) / t.peak_current,
+        (m.current_peak - t.peak_current) / t.peak_current,
         (m.motor.overshoot - t.motor_overshoot) / t.motor_overshoot,
         (m.link.overshoot - t.link_overshoot) / t.link_overshoot,
     )
@@ -330,18 +305,17 @@ def tune_position_prefilter(
     idx = [loop.index("link_position"), loop.index("motor_position"), loop.index("current")]
     R = control.ss(s.A, s.B[:, :1], s.C[idx, :], s.D[idx, :1])
 
-    def judge(F: control.LTI) -> tuple[float, float, LoopMetrics, float]:
+    def judge(F: control.LTI) -> tuple[float, float, LoopMetrics]:
         m = position_metrics(axis, Cv, Cp, prefilter=F, velocity_prefilter=Fv, nyquist=nyquist)
-        ipk = position_peak_current(axis, Cv, Cp, Fv, F)
-        miss = _position_miss(m, ipk, targets)
+        miss = _position_miss(m, targets)
         if targets.robust_axis is not None:
             ax = targets.robust_axis
             mr = position_metrics(ax, Cv, Cp, prefilter=F, velocity_prefilter=Fv, nyquist=nyquist)
-            miss = max(miss, _position_miss(mr, position_peak_current(ax, Cv, Cp, Fv, F), targets))
+            miss = max(miss, _position_miss(mr, targets))
         settle = (
             max(m.link.settling_time_1pct, m.motor.settling_time_1pct) if m.link and m.motor else math.inf
         )
-        return miss, settle, m, ipk
+        return miss, settle, m
 
     return _tune(
         R,
@@ -351,5 +325,5 @@ def tune_position_prefilter(
         targets,
         solver=solver,
         order=order,
-        max_frequency=None if nyquist is None else 0.2 * nyquist,
+        nyquist=nyquist,
     )
