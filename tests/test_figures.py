@@ -219,7 +219,7 @@ def test_default_design_figures_show_pi_and_the_tail(paper_design, tmp_path, cap
         position_loop(d.axis, d.velocity.discrete, d.position.discrete, Ts=Ts).sys,
         position_loop(d.axis, base["velocity"], base["position"]).sys,
     ):
-        ev = np.linalg.eigvals(np.asarray(sys.A))  # numpy, independent of plots.slowest_time_constant
+        ev = np.linalg.eigvals(np.asarray(sys.A))  # numpy, independent of metrics.slowest_time_constant
         taus.append(
             float(np.max(-Ts / np.log(np.abs(ev)))) if sys.isdtime(strict=True) else 1 / np.min(-ev.real)
         )

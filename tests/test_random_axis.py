@@ -8,7 +8,7 @@ import pytest
 
 from lpv_hinf.errors import ParameterError
 from lpv_hinf.model.axis import axis_ss
-from lpv_hinf.model.random_axis import RandomAxisRanges, axis_figures, random_axes, random_axis
+from lpv_hinf.model.random_axis import RandomAxisRanges, axis_figures, draw_random_axis, random_axes
 
 AXES = random_axes(60, seed=0)
 
@@ -57,13 +57,13 @@ def test_random_axes_are_seeded_and_prefix_stable():
     assert random_axes(5, seed=3) == random_axes(5, seed=3)
     assert random_axes(3, seed=0) == AXES[:3]
     assert random_axes(3, seed=1) != AXES[:3]
-    assert random_axis(7) == random_axis(np.random.default_rng(7))
+    assert draw_random_axis(7) == draw_random_axis(np.random.default_rng(7))
 
 
 def test_random_axis_rejects_impossible_ranges():
     with pytest.raises(ParameterError, match="f_ar"):
         RandomAxisRanges(f_ar=(10.0, 5.0))
     with pytest.raises(ParameterError, match="resonance damping"):
-        random_axis(0, RandomAxisRanges(damping=(0.09, 0.1), ratio=(9.0, 10.0)))
+        draw_random_axis(0, RandomAxisRanges(damping=(0.09, 0.1), ratio=(9.0, 10.0)))
     with pytest.raises(ParameterError, match="n must be"):
         random_axes(-1)

@@ -37,7 +37,7 @@ from matplotlib.ticker import LogLocator  # noqa: E402
 
 from ..frequency import freqresp  # noqa: E402
 from .loops import ClosedLoop  # noqa: E402
-from .metrics import simulate  # noqa: E402
+from .metrics import simulate, slowest_time_constant  # noqa: E402
 
 __all__ = [
     "Curve",
@@ -46,7 +46,6 @@ __all__ = [
     "continuous_style",
     "discrete_style",
     "loop_is_stable",
-    "slowest_time_constant",
     "step_at_times",
     "settling_label",
     "freq_mag",
@@ -110,21 +109,6 @@ def loop_is_stable(sys: control.StateSpace) -> bool:
     if not np.all(np.isfinite(ev)):
         return False
     return bool(np.max(np.abs(ev)) < 1.0) if _is_discrete(sys) else bool(np.max(ev.real) < 0.0)
-
-
-def slowest_time_constant(sys: control.StateSpace) -> float:
-    """The largest closed-loop time constant [s] of a stable loop (inf when unstable, 0 when static)."""
-    A = np.asarray(sys.A, float)
-    if A.size == 0:
-        return 0.0
-    if not loop_is_stable(sys):
-        return math.inf
-    ev = np.linalg.eigvals(A)
-    if _is_discrete(sys):
-        r = np.abs(ev)
-        r = r[r > 0]
-        return float(np.max(-float(sys.dt) / np.log(r))) if r.size else 0.0
-    return float(np.max(-1.0 / ev.real))
 
 
 def step_at_times(sys: control.StateSpace, u_index: int, times: np.ndarray) -> np.ndarray:

@@ -40,7 +40,7 @@ import numpy as np
 from ..errors import ParameterError
 from .axis import AxisParameters, motor_tf
 
-__all__ = ["RandomAxisRanges", "random_axis", "random_axes", "axis_figures"]
+__all__ = ["RandomAxisRanges", "draw_random_axis", "random_axes", "axis_figures"]
 
 
 @dataclass(frozen=True)
@@ -92,7 +92,7 @@ def axis_figures(axis: AxisParameters) -> dict[str, float]:
     }
 
 
-def random_axis(
+def draw_random_axis(
     seed: int | np.random.Generator, ranges: RandomAxisRanges = RandomAxisRanges(), *, max_draws: int = 100
 ) -> AxisParameters:
     """One random physical axis (module docstring: what is drawn and how).
@@ -118,8 +118,8 @@ def random_axis(
 
     Examples
     --------
-    >>> from lpv_hinf.model.random_axis import axis_figures, random_axis
-    >>> f = axis_figures(random_axis(1))
+    >>> from lpv_hinf.model.random_axis import axis_figures, draw_random_axis
+    >>> f = axis_figures(draw_random_axis(1))
     >>> 3.0 <= f["f_ar"] <= 30.0 and 0.3 <= f["ratio"] <= 10.0
     True
     """
@@ -173,4 +173,4 @@ def random_axes(n: int, seed: int = 0, ranges: RandomAxisRanges = RandomAxisRang
     if isinstance(n, bool) or not isinstance(n, int) or n < 0:
         raise ParameterError(f"random_axes: n must be a non-negative integer, got {n!r}")
     children = np.random.SeedSequence(int(seed)).spawn(n)
-    return [random_axis(np.random.default_rng(c), ranges) for c in children]
+    return [draw_random_axis(np.random.default_rng(c), ranges) for c in children]

@@ -59,7 +59,7 @@ __all__ = [
     "point_target_checks",
     "pad_genplants",
     "target_report",
-    "crossover_warnings",
+    "grid_crossover_warnings",
 ]
 
 _CHECK_KEYS = ("name", "relation", "note")
@@ -1001,7 +1001,7 @@ def target_report(grid: GridFile, ok: list[PointResult], *, max_lines: int = 20)
     return lines, below
 
 
-def crossover_warnings(grid: GridFile, ok: list[PointResult]) -> list[str]:
+def grid_crossover_warnings(grid: GridFile, ok: list[PointResult]) -> list[str]:
     """One warning line per loop whose crossover is above a fifth of the Nyquist frequency somewhere."""
     from ..analysis.targets import CROSSOVER_NYQUIST_FRACTION, crossover_warning
 
@@ -1073,7 +1073,7 @@ def run_schedule(
         )
     for line in info.get("notes", []):
         print(f"note: {line}")
-    for line in crossover_warnings(grid, ok):
+    for line in grid_crossover_warnings(grid, ok):
         print(line, file=sys.stderr)
     lines, below = target_report(grid, ok)
     for line in lines:
