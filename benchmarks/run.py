@@ -85,6 +85,7 @@ from lpv_hinf.synthesis.lmi import clear_problem_cache, hinfsyn_lmi, lmi_gamma  
 from lpv_hinf.synthesis.riccati import hinfsyn_riccati, hinfsyn_sb10ad, riccati_assumptions  # noqa: E402
 from lpv_hinf.synthesis.specs import specs_from_axis  # noqa: E402
 from lpv_hinf.synthesis.weights import WeightSet, paper_zero_preserving_choices  # noqa: E402
+from lpv_hinf.tomlfile import toml_text  # noqa: E402
 from lpv_hinf.workflow import design as design_mod  # noqa: E402
 from lpv_hinf.workflow.design import DesignOptions, design_position, design_velocity, position_specs  # noqa: E402
 from lpv_hinf.workflow.family import (  # noqa: E402
@@ -741,27 +742,25 @@ def grid_text(n_inertia: int, n_stiffness: int) -> str:
     base = load_grid_file(ROOT / "grids" / "paper_axis.toml")
     ax = base.axis.as_dict(include_limits=True)
     li, st = base.axes["link_inertia"], base.axes["stiffness"]
-    lines = [
-        f"# Benchmark grid (benchmarks/run.py grid_text): the paper axis, {n_inertia} x {n_stiffness} points",
-        "# over the ranges of grids/paper_axis.toml.  Generated; regenerate rather than edit.",
-        f'name = "paper_axis_{n_inertia}x{n_stiffness}"',
-        f"sample_time = {base.sample_time!r}",
-        f'solver = "{base.solver}"',
-        f'weights = "{base.weights}"',
-        "",
-        "[axis]",
-        *[f"{k:<15s} = {float(v)!r}" for k, v in ax.items()],
-        "",
-        "[schedule.link_inertia]",
-        f"range = [{float(li[0])!r}, {float(li[-1])!r}]",
-        f"count = {n_inertia}",
-        "",
-        "[schedule.stiffness]",
-        f"range = [{float(st[0])!r}, {float(st[-1])!r}]",
-        f"count = {n_stiffness}",
-        "",
-    ]
-    return "\n".join(lines)
+    doc = {
+        "name": f"paper_axis_{n_inertia}x{n_stiffness}",
+        "sample_time": base.sample_time,
+        "solver": base.solver,
+        "weights": base.weights,
+        "axis": {k: float(v) for k, v in ax.items()},
+        "schedule": {
+            "link_inertia": {"range": [float(li[0]), float(li[-1])], "count": n_inertia},
+            "stiffness": {"range": [float(st[0]), float(st[-1])], "count": n_stiffness},
+        },
+    }
+    return toml_text(
+        doc,
+        comments=[
+            f"Benchmark grid (benchmarks/run.py grid_text): the paper axis, "
+            f"{n_inertia} x {n_stiffness} points",
+            "over the ranges of grids/paper_axis.toml.  Generated; regenerate rather than edit.",
+        ],
+    )
 
 
 def bench_grid(n_inertia: int, n_stiffness: int) -> GridFile:

@@ -38,7 +38,6 @@ motor side is ``motor_inertia``.
 from __future__ import annotations
 
 import functools
-import json
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -48,10 +47,9 @@ from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
-import tomllib
 
 from ..errors import ParameterError
-from ..tomlfile import read_toml
+from ..tomlfile import read_toml, toml_text
 from .axis import AxisParameters
 
 __all__ = [
@@ -1074,32 +1072,6 @@ def arm_urdf(arm: Arm) -> str:
 # ----------------------------------------------------------------------------
 
 
-def _toml_float(x: float) -> str:
-    """Shortest round-trip text of a float, valid TOML (no leading zeros in exponents)."""
-    v = float(x)
-    if not math.isfinite(v):
-        raise ParameterError(f"cannot write a non-finite number {v!r} to a grid file")
-    text = repr(v)
-    if "e" in text:
-        mant, exp = text.split("e")
-        text = f"{mant}e{int(exp)}"
-    return text
-
-
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, np.integer)):
-        return str(int(v))
-    if isinstance(v, (float, np.floating)):
-        return _toml_float(v)
-    if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)
-    if isinstance(v, (list, tuple, np.ndarray)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise ParameterError(f"cannot write {v!r} to a grid file")
-
-
 def _round_out(x: float, up: bool, digits: int = 6) -> float:
     """Round ``x`` outward (down for a low end, up for a high end) to ``digits`` significant digits."""
     if x == 0:
@@ -1275,43 +1247,27 @@ def range_grid_text(
             )
         )
 
-    lines = [f"# Grid file written by {writer} (docs/workspace.md)."]
-    lines += [f"# {c}" if c else "#" for c in comments]
-    top: list[tuple[str, Any]] = [("name", name)]
+    doc: dict[str, Any] = {"name": name}
     for key, val in (("sample_time", sample_time), ("solver", solver), ("weights", weights)):
         if val is not None:
-            top.append((key, _real(val, key) if key == "sample_time" else val))
-    for key, val in top:
-        if key != "sample_time" and not isinstance(val, str):
-            raise ParameterError(f"{key} must be a string, got {val!r}")
-        lines.append(f"{key} = {_toml_value(val)}")
-    lines += ["", "[axis]"]
-    for key, val in axis.as_dict(include_limits=True).items():
-        lines.append(f"{key} = {_toml_value(val)}")
+            doc[key] = _real(val, key) if key == "sample_time" else val
+    for key in ("name", "solver", "weights"):
+        if key in doc and not isinstance(doc[key], str):
+            raise ParameterError(f"{key} must be a string, got {doc[key]!r}")
+    doc["axis"] = axis.as_dict(include_limits=True)
     if specs is not None:
         if not isinstance(specs, Mapping):
             raise ParameterError("specs must be a mapping")
-        lines += ["", "[specs]"]
-        for key in sorted(specs):
-            lines.append(f"{key} = {_toml_value(_real(specs[key], f'specs.{key}'))}")
-    for axis_name, table in schedule:
-        lines += ["", f"[schedule.{axis_name}]"]
-        for key, val in table.items():
-            lines.append(f"{key} = {_toml_value(val)}")
-    lines += [
-        "",
-        "[workspace]",
-        f"source = {_toml_value(source)}",
-        f"link_inertia_rate = {_toml_value(rate)}",
-    ]
+        doc["specs"] = {key: _real(specs[key], f"specs.{key}") for key in sorted(specs)}
+    doc["schedule"] = dict(schedule)
+    ws: dict[str, Any] = {"source": source, "link_inertia_rate": rate}
     for key, val in (workspace or {}).items():
         if key in ("source", "link_inertia_rate") or not str(key).isidentifier():
             raise ParameterError(f"workspace: bad extra key {key!r}")
-        lines.append(f"{key} = {_toml_value(val)}")
-    lines.append("")
-    # sanity: the text must parse back
-    tomllib.loads("\n".join(lines))
-    return "\n".join(lines)
+        ws[key] = val
+    doc["workspace"] = ws
+    header = [f"Grid file written by {writer} (docs/workspace.md).", *comments]
+    return toml_text(doc, comments=header, error=ParameterError)
 
 
 def write_grid(

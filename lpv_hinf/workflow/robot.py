@@ -29,6 +29,7 @@ from typing import Any
 
 from ..errors import LpvHinfError
 from ..model.urdf_workspace import JointWorkspace, Robot, load_robot, robot_workspace, write_workspace
+from ..tomlfile import toml_text
 
 __all__ = ["AxisOutcome", "run_workspace", "run_robot", "robot_page"]
 
@@ -138,7 +139,7 @@ def _moving_config(grid: Path) -> Path | None:
     if not traj.is_file():
         return None
     cfg = grid.with_name(f"{grid.stem}_verify.toml")
-    text = f"[moving]\ntrajectory = {json.dumps(str(traj.resolve()))}\n"
+    text = toml_text({"moving": {"trajectory": str(traj.resolve())}})
     if not (cfg.is_file() and cfg.read_text(encoding="utf-8") == text):
         cfg.write_text(text, encoding="utf-8")
     return cfg
