@@ -80,10 +80,27 @@ def _parser() -> argparse.ArgumentParser:
     )
     s.add_argument(
         "--method",
-        choices=["gridded", "polytopic"],
+        choices=["gridded", "polytopic", "rate-bounded"],
         default="gridded",
         help="gridded: one controller per grid point, interpolated (default); "
-        "polytopic: vertex controllers with guarantees between points (docs/polytopic.md)",
+        "polytopic: vertex controllers with guarantees between points (docs/polytopic.md); "
+        "rate-bounded: one gridded LPV design (Wu 1996) for a bounded link-inertia rate (docs/schedule.md)",
+    )
+    s.add_argument(
+        "--lpv-points",
+        type=int,
+        default=None,
+        metavar="N",
+        help="--method rate-bounded: values per scheduling axis of the LPV grid "
+        "(= the table's grid; default 3)",
+    )
+    s.add_argument(
+        "--rate-bound",
+        type=float,
+        default=None,
+        metavar="KG_M2_PER_S",
+        help="--method rate-bounded: bound on |d link_inertia / dt| (default: the grid file's "
+        "[workspace] link_inertia_rate; 'inf': arbitrarily fast)",
     )
     s.add_argument(
         "--resume",
@@ -238,9 +255,9 @@ def _design(args: argparse.Namespace) -> int:
 def _schedule(args: argparse.Namespace) -> int:
     from contextlib import nullcontext
 
-    from .workflow.family import run_schedule
+    from .workflow.schedule_command import run_schedule
 
-    if args.dask is not None and args.method != "gridded":
+    if args.dask is not None and args.method == "polytopic":
         raise LpvHinfError(
             "--dask runs the grid points of a gridded schedule; drop it for --method polytopic"
         )
@@ -261,6 +278,8 @@ def _schedule(args: argparse.Namespace) -> int:
             allow_failures=args.allow_failures,
             solver=args.solver,
             executor=executor,
+            lpv_points=args.lpv_points,
+            rate_bound=args.rate_bound,
         )
 
 

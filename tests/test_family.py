@@ -182,7 +182,7 @@ def strict_run(one_point_grid, tmp_path_factory):
     import io
 
     from lpv_hinf.analysis import targets
-    from lpv_hinf.workflow.family import run_schedule
+    from lpv_hinf.workflow.schedule_command import run_schedule
 
     strict = dataclasses.replace(targets.default_thresholds(), disk_margin=2.5)
     mp = pytest.MonkeyPatch()
@@ -243,7 +243,8 @@ def test_the_table_carries_what_the_gamma_recheck_needs(strict_run):
 
 def test_allow_failures_exits_0(one_point_grid, strict_run, tmp_path, capsys):
     # the strict run's checkpoint, resumed: nothing is redesigned, only the exit status differs
-    from lpv_hinf.workflow.family import _targets_met, run_schedule
+    from lpv_hinf.workflow.family import _targets_met
+    from lpv_hinf.workflow.schedule_command import run_schedule
 
     _, _, _, path, _ = strict_run
     shutil.copytree(path.with_name(path.name + ".ckpt"), tmp_path / "one.h5.ckpt")

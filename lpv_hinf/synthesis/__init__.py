@@ -17,6 +17,12 @@ _MODULES: dict[str, tuple[str, ...]] = {
         "mixed_sensitivity_plant",
         "partition",
     ),
+    "gridded_plant": (
+        "SCHEDULABLE",
+        "unfiltered_plant",
+        "gridded_velocity_plant",
+        "inverse_inertia_basis",
+    ),
     "hinf": (
         "SynthesisResult",
         "synthesize",

@@ -295,6 +295,30 @@ def _synthesize_loop(
         cross_check=options.cross_check,
         pole_region=pole_region,
     )
+    return _implement_loop(
+        name,
+        G,
+        W,
+        syn,
+        options,
+        integrator=integrator,
+        far_factor=far_factor,
+        slow_cancel_tol=slow_cancel_tol,
+    )
+
+
+def _implement_loop(
+    name: str,
+    G: control.LTI,
+    W: Any,
+    syn: SynthesisResult,
+    options: DesignOptions,
+    *,
+    integrator: bool,
+    far_factor: float,
+    slow_cancel_tol: float = 0.0,
+) -> LoopDesign:
+    """Simplification -> Tustin prewarped at crossover -> sections, of a synthesized controller."""
 
     def L_of(K: control.LTI) -> control.LTI:
         return control.series(control.ss(K), control.ss(G))
@@ -396,14 +420,28 @@ def _four_block_velocity(
 
 
 def design_velocity(
-    axis: AxisParameters, specs: TimeSpecs | None = None, *, options: DesignOptions = DesignOptions()
+    axis: AxisParameters,
+    specs: TimeSpecs | None = None,
+    *,
+    options: DesignOptions = DesignOptions(),
+    synthesis: SynthesisResult | None = None,
 ) -> LoopDesign:
-    """Velocity loop (current command from motor-velocity error)."""
+    """Velocity loop (current command from motor-velocity error).
+
+    ``synthesis``: a feedback controller synthesized elsewhere (e.g. the frozen
+    controller of a rate-bounded LPV design at this point); it is simplified,
+    discretized and measured like a controller of this function's own weights,
+    which are then not built.
+    """
     specs = specs or specs_from_axis(axis)
     G = control.tf(axis_ss(axis)[0, 0])
     Ts = options.sample_time
     nyq = math.pi / Ts
-    if options.weights == "four-block":
+    if synthesis is not None:
+        d = _implement_loop(
+            "velocity", G, None, synthesis, options, integrator=True, far_factor=options.far_factor
+        )
+    elif options.weights == "four-block":
         d = _four_block_velocity(axis, specs, G, options)
     else:
         W = _weights(options.weights, G, specs, options.zero_preserving, options.standard)

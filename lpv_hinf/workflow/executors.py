@@ -29,7 +29,7 @@ from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 from ..errors import LpvHinfError
-from .family import BLAS_ENV, _limit_threads
+from .family import BLAS_ENV, limit_blas_threads
 
 __all__ = ["EXECUTOR_KINDS", "DaskExecutor", "make_executor"]
 
@@ -130,7 +130,7 @@ def make_executor(kind: str = "process", workers: int = 2, address: str | None =
         raise LpvHinfError(f"executor kind must be one of {', '.join(EXECUTOR_KINDS)}, got {kind!r}")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise LpvHinfError(f"workers must be a positive integer, got {workers!r}")
-    _limit_threads()  # one BLAS thread per process: children (pool, local dask workers) inherit it
+    limit_blas_threads()  # one BLAS thread per process: children (pool, local dask workers) inherit it
     if kind == "process":
         if address is not None:
             raise LpvHinfError("address is only meaningful with kind='dask'")

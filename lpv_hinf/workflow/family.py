@@ -45,16 +45,18 @@ import numpy as np
 from .. import __version__
 from ..errors import GridFileError, LpvHinfError
 from ..model.axis import AxisParameters, anti_resonance
-from .gridfile import GridFile, grid_points, load_grid_file
+from .gridfile import GridFile, grid_points
 
 __all__ = [
     "PointResult",
+    "velocity_synthesis_dict",
+    "BLAS_ENV",
+    "limit_blas_threads",
     "design_point",
     "run_family",
     "align_sections",
     "prefilter_table",
     "build_table",
-    "run_schedule",
     "coefficient_jumps",
     "point_target_checks",
     "pad_genplants",
@@ -110,7 +112,9 @@ class PointResult:
         return cls(**d)
 
 
-def _limit_threads() -> None:
+def limit_blas_threads() -> None:
+    """One BLAS/OpenMP thread per process: set the variables of :data:`BLAS_ENV` to 1 (child
+    processes inherit them)."""
     for k in BLAS_ENV:
         os.environ[k] = "1"
 
@@ -165,12 +169,49 @@ def _prefilter_of(L: Any) -> tuple[list[list[float]] | None, dict[str, Any] | No
     return sections.tolist(), (zpk_dict(F) if F is not None else None)
 
 
+def velocity_synthesis_dict(syn: Any) -> dict[str, Any]:
+    """A velocity feedback synthesized outside the point (``SynthesisResult``) as JSON-ready data
+    for a job of :func:`design_point` (the controller, its generalized plant and levels)."""
+    K = syn.controller
+    return {
+        "controller": {m: np.asarray(getattr(K, m), float).tolist() for m in "ABCD"},
+        "plant": _genplant_dict(syn.plant),
+        "gamma": float(syn.gamma),
+        "gamma_opt": float(syn.gamma_opt),
+        "closed_loop_norm": float(syn.closed_loop_norm),
+        "kind": str(syn.controller_kind),
+        "solver": str(syn.solver),
+    }
+
+
+def _velocity_synthesis(d: dict[str, Any]) -> Any:
+    import control
+
+    from ..synthesis.hinf import SynthesisResult
+
+    c, p = d["controller"], d["plant"]
+    return SynthesisResult(
+        controller=control.ss(*(np.asarray(c[m], float) for m in "ABCD")),
+        gamma_opt=float(d["gamma_opt"]),
+        gamma=float(d["gamma"]),
+        closed_loop_norm=float(d["closed_loop_norm"]),
+        controller_kind=str(d["kind"]),
+        solver=str(d["solver"]),
+        riccati_gamma=None,
+        plant=control.ss(*(np.asarray(p[m], float) for m in "ABCD")),
+    )
+
+
 def design_point(
-    job: tuple[tuple[int, ...], dict[str, float], dict[str, float] | None, dict[str, Any]],
+    job: tuple[tuple[int, ...], dict[str, float], dict[str, float] | None, dict[str, Any]]
+    | tuple[tuple[int, ...], dict[str, float], dict[str, float] | None, dict[str, Any], dict[str, Any]],
 ) -> PointResult:
     """Design both loops at one grid point (the unit of parallel work; never raises).
 
-    ``job`` = (index, physical parameters, specs or None, design options as dict).
+    ``job`` = (index, physical parameters, specs or None, design options as dict), and
+    optionally a velocity feedback synthesized elsewhere (:func:`velocity_synthesis_dict`,
+    e.g. the frozen controller of a rate-bounded LPV design), which the point then
+    implements and measures instead of synthesizing its own.
     Floating-point warnings (an unstable loop's simulation overflows) are silenced:
     the point's checks report the condition.
     """
@@ -181,7 +222,8 @@ def design_point(
 def _design_point(
     job: tuple[tuple[int, ...], dict[str, float], dict[str, float] | None, dict[str, Any]],
 ) -> PointResult:
-    index, params, specs_d, opts_d = job
+    index, params, specs_d, opts_d = job[:4]
+    given = job[4] if len(job) > 4 else None
     t0 = time.perf_counter()
     try:
         from ..synthesis.specs import TimeSpecs, position_specs, specs_from_axis
@@ -195,7 +237,9 @@ def _design_point(
         o["standard"] = StandardChoices(**o["standard"])
         options = DesignOptions(**o)
         specs = TimeSpecs(**specs_d) if specs_d else specs_from_axis(axis)
-        vel = design_velocity(axis, specs, options=options)
+        vel = design_velocity(
+            axis, specs, options=options, synthesis=_velocity_synthesis(given) if given else None
+        )
         pos = design_position(axis, vel, position_specs(specs), options=options)
         sc: dict[str, float] = {"f_ar": anti_resonance(axis)[0] / (2 * math.pi)}
         for L in (vel, pos):
@@ -348,6 +392,7 @@ def run_family(
     resume: bool = False,
     progress: bool = True,
     on_result: Callable[[PointResult], None] | None = None,
+    velocity_syntheses: dict[tuple[int, ...], dict[str, Any]] | None = None,
 ) -> dict[tuple[int, ...], PointResult]:
     """Design every grid point (in parallel) and return the results by index.
 
@@ -364,6 +409,10 @@ def run_family(
         Directory of per-point checkpoints.
     resume : bool
         Reuse the points already in ``checkpoint`` (same grid and options only).
+    velocity_syntheses : dict, optional
+        Per grid index, a velocity feedback synthesized elsewhere
+        (:func:`velocity_synthesis_dict`); those points implement it instead of
+        synthesizing their own (part of the checkpoint's fingerprint).
     """
 
     if options is None:
@@ -373,8 +422,16 @@ def run_family(
     points = grid_points(grid)
     done: dict[tuple[int, ...], PointResult] = {}
     if checkpoint is not None:
-        done = _open_checkpoint(Path(checkpoint), _fingerprint(grid, opts), resume)
-    jobs = [(idx, ax.as_dict(), specs, opts) for idx, ax in points if idx not in done]
+        fp_opts = dict(opts)
+        if velocity_syntheses:
+            fp_opts["velocity_syntheses"] = {str(k): v for k, v in sorted(velocity_syntheses.items())}
+        done = _open_checkpoint(Path(checkpoint), _fingerprint(grid, fp_opts), resume)
+    vs = velocity_syntheses or {}
+    jobs = [
+        (idx, ax.as_dict(), specs, opts, vs[idx]) if idx in vs else (idx, ax.as_dict(), specs, opts)
+        for idx, ax in points
+        if idx not in done
+    ]
     results = dict(done)
     bar = None
     if progress:
@@ -385,7 +442,7 @@ def run_family(
     if own:
         if not isinstance(workers, int) or workers < 1:
             raise GridFileError(f"--workers must be a positive integer, got {workers!r}")
-        _limit_threads()  # children inherit the environment: one BLAS thread each
+        limit_blas_threads()  # children inherit the environment: one BLAS thread each
         import multiprocessing as mp
 
         executor = cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
@@ -806,8 +863,17 @@ def pad_genplants(plants: dict[tuple[int, ...], dict[str, Any]], shape: tuple[in
     return out
 
 
-def build_table(grid: GridFile, results: dict[tuple[int, ...], PointResult], *, options: Any = None):
-    """The gridded schedule table (format version 2, with the points' prefilters) from the point results."""
+def build_table(
+    grid: GridFile,
+    results: dict[tuple[int, ...], PointResult],
+    *,
+    options: Any = None,
+    provenance_extra: dict[str, str] | None = None,
+):
+    """The gridded schedule table (format version 2, with the points' prefilters) from the point results.
+
+    ``provenance_extra``: more ``/provenance`` attributes (strings), e.g. how the velocity
+    feedback was synthesized when it was not by the points themselves."""
     from ..implement.table import ScheduleTable
 
     shape = grid.shape
@@ -926,6 +992,10 @@ def build_table(grid: GridFile, results: dict[tuple[int, ...], PointResult], *, 
         "options": json.dumps(dataclasses.asdict(options) if options is not None else {}, default=str),
         "max_coefficient_jump": json.dumps(jumps),
     }
+    for k, v in (provenance_extra or {}).items():
+        if k in provenance:
+            raise LpvHinfError(f"build_table: provenance key {k!r} is set by the table itself")
+        provenance[k] = str(v)
     status = (~ok).astype(np.int8)
     return ScheduleTable.gridded(
         sample_time=grid.sample_time,
@@ -1015,80 +1085,3 @@ def grid_crossover_warnings(grid: GridFile, ok: list[PointResult]) -> list[str]:
             where = f" (the largest, at {i}; {len(high)} of {len(ok)} points above the limit)"
             out.append(crossover_warning(loop, w, grid.sample_time, where=where))
     return out
-
-
-def run_schedule(
-    grid_path: Path,
-    output: Path,
-    *,
-    workers: int = 2,
-    method: str = "gridded",
-    resume: bool = False,
-    allow_failures: bool = False,
-    solver: str | None = None,
-    executor: cf.Executor | None = None,
-) -> int:
-    """``lpv-hinf schedule``: design the family, write the table, print a summary."""
-    from ..implement.table import write_table
-
-    t0 = time.perf_counter()
-    grid = load_grid_file(grid_path)
-    if solver:
-        grid = dataclasses.replace(grid, solver=solver.upper())
-    output = Path(output)
-    if method == "polytopic":
-        from .polytopic_schedule import run_polytopic
-
-        return run_polytopic(grid, output, workers=workers, allow_failures=allow_failures)
-    ckpt = output.with_name(output.name + ".ckpt")
-    print(
-        f"scheduling {grid.name}: {' x '.join(map(str, grid.shape))} points over "
-        f"{', '.join(grid.parameter_names)} ({grid.weights} weights, {grid.solver}, {workers} workers)",
-        flush=True,
-    )
-    options = family_options(grid)
-    results = run_family(
-        grid, options=options, executor=executor, workers=workers, checkpoint=ckpt, resume=resume
-    )
-    table, info = build_table(grid, results, options=options)
-    write_table(output, table)
-    n = int(np.prod(grid.shape))
-    failed = [r for r in results.values() if not r.ok]
-    ok = [r for r in results.values() if r.ok]
-    g = [r.scalars["velocity/gamma"] for r in ok]
-    ts = [(r.scalars["velocity/discrete/link_settling"], r.scalars["f_ar"], r.index) for r in ok]
-    print(f"points: {n}, ok: {len(ok)}, failed: {len(failed)}")
-    if ok:
-        worst = max(ts, key=lambda x: x[0] * x[1])
-        print(f"velocity gamma range: {min(g):.4g} .. {max(g):.4g}")
-        print(
-            f"worst link settling (discrete): {worst[0]:.3g} s at {worst[2]} "
-            f"= {worst[0] * worst[1]:.2f} / f_ar (target <= 2 / f_ar)"
-        )
-        j = info["velocity_jump"]
-        print(
-            f"largest relative coefficient jump between neighbours: velocity {j[0]:.3g} "
-            f"at {j[1]} (axis {j[2]}), "
-            f"position {info['position_jump'][0]:.3g}"
-        )
-    for line in info.get("notes", []):
-        print(f"note: {line}")
-    for line in grid_crossover_warnings(grid, ok):
-        print(line, file=sys.stderr)
-    lines, below = target_report(grid, ok)
-    for line in lines:
-        print(line)
-    for r in failed[:10]:
-        print(f"  failed {r.index}: {r.reason}")
-    if len(failed) > 10:
-        print(f"  ... and {len(failed) - 10} more failed points")
-    print(f"wrote {output} in {time.perf_counter() - t0:.1f} s (checkpoint {ckpt})")
-    if (failed or below) and not allow_failures:
-        what = []
-        if failed:
-            what.append(f"{len(failed)} point(s) failed to design")
-        if below:
-            what.append(f"{len(below)} point(s) miss their targets")
-        print(f"exit 1: {' and '.join(what)} (--allow-failures to exit 0)")
-        return 1
-    return 0

@@ -607,9 +607,9 @@ def build_polytopic_table(design: PolytopicDesign, *, workers: int = 2, progress
 def _run_jobs(jobs: list[tuple], workers: int, progress: bool) -> list[dict[str, float]]:
     if workers <= 1 or len(jobs) <= 2:
         return [_point_job(j) for j in jobs]
-    from .family import _limit_threads
+    from .family import limit_blas_threads
 
-    _limit_threads()
+    limit_blas_threads()
     import multiprocessing as mp
 
     with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
