@@ -320,7 +320,9 @@ def test_reference_scenarios_exercise_what_they_claim(reference):
     assert 0.05 < reference["polytopic/pf/velocity_track/rows"][:, 1].mean() < 0.95
     assert 0.05 < reference["gridded3/nopf/velocity_track/rows"][:, 1].mean() < 0.95
     assert np.any(reference["gridded3/pf/position_step/rows"][:, 1] > 0)
-    assert reference["gridded2/pf/cascade/snaps"].shape[1] > reference["gridded2/nopf/cascade/snaps"].shape[1]
+    # the prefilter states are recorded (sizes in column 1: 3 per section, -7 before the first call)
+    assert reference["gridded2/pf/cascade/snaps"][-1, 1] == 9
+    assert reference["polytopic/pf/cascade/snaps"][-1, 1] == 3
 
 
 if __name__ == "__main__":  # record the reference (only when the runtime's behaviour is meant to change)
