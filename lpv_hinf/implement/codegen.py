@@ -293,9 +293,9 @@ def _source(sch: Schedule, name: str) -> str:
     nv = sch.n_sections("velocity")
     npos = sch.n_sections("position")
     point_strides = [int(np.prod(shape[k + 1 :])) for k in range(n_axes)]
-    status = (np.asarray(sch._status).reshape(-1) != 0).astype(int)
-    vel = sch._node_sos["velocity"].reshape(n_points, nv, 6)
-    pos = sch._node_sos["position"].reshape(n_points, npos, 6)
+    status = sch.failed.reshape(-1).astype(int)
+    vel = sch.grid_sections("velocity").reshape(n_points, nv, 6)
+    pos = sch.grid_sections("position").reshape(n_points, npos, 6)
     nvf, npf = _pf_counts(sch)
 
     axis_defs = []
@@ -322,7 +322,7 @@ def _source(sch: Schedule, name: str) -> str:
     pf_tables = ""
     for loop, label, n in (("velocity", "vel_pf_table", nvf), ("position", "pos_pf_table", npf)):
         if n:
-            arr = sch._node_prefilter_sos[loop].reshape(n_points, n, 6)
+            arr = sch.grid_sections(loop, prefilter=True).reshape(n_points, n, 6)
             pf_tables += f"/* reference prefilter of the {loop} loop: unit-DC sections */\n"
             pf_tables += sos_table(label, arr, n) + "\n\n"
     vz, va, vf = _pf_interp("vpf", "NVF", "vel_pf_table", nvf)

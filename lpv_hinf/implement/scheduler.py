@@ -99,7 +99,6 @@ import math
 import numbers
 import os
 import re
-from bisect import bisect_right
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -107,6 +106,8 @@ import numpy as np
 
 from ..errors import LpvHinfError
 from ..model.axis import _POSITIVE, PHYSICAL_NAMES
+from .coefficients import GridCoefficients, PolytopicCoefficients
+from .loop_filter import IncrementalSosKernel, LoopFilter, SosKernel, StateSpaceKernel, saturate
 from .table import (
     LOOPS,
     ScheduleTable,
@@ -355,8 +356,6 @@ class Schedule:
                     bad.append((c, idx))
             failed.append(tuple(bad))
         self._failed_corners = failed
-        # per axis: values, last valid lower index (-1: single value), bounds, cell stride
-        self._axinfo = [(ax, len(ax) - 2, ax[0], ax[-1], st) for ax, st in zip(self._ax, self._cell_strides)]
         # per cell: (n_coefficients, n_corners), so that coefficients = block @ weights;
         # velocity coefficients first, then position (offset 6 * n_sections["velocity"])
         both_t = np.ascontiguousarray(flat["both"].T)
@@ -365,6 +364,9 @@ class Schedule:
         else:  # very large grids: gather the corners at every lookup instead
             self._blocks = _GatheredBlocks(both_t, corner_flat)
         self._vc_inverse = None
+        self._coefficients: Any = GridCoefficients(
+            self._ax, self._cell_strides, self._blocks, failed, self._check_failed
+        )
 
     def _prepare_polytopic(self) -> None:
         t = self.table
@@ -396,8 +398,7 @@ class Schedule:
             self._has_prefilter[loop] = nf > 0
         lo = [a[0] for a in self._ax]
         hi = [a[-1] for a in self._ax]
-        self._poly_lo = lo
-        self._poly_hi = hi
+        self._coefficients = PolytopicCoefficients(lo, hi, self._vc_inverse, self._poly)
         # ok[loop] has no meaning for the vertex controllers; /status is not consulted
         self._n_sections = {}
         self._n_pf_sections = {}
@@ -522,57 +523,6 @@ class Schedule:
             raise LpvHinfError(f"scheduling parameter {n} must be {need} (a physical value), got {x!r}")
         return x
 
-    def _locate(self, vals: list[float]) -> tuple[int, list[float], tuple[bool, ...], list[float]]:
-        """Cell id, corner weights, clamped flags and clamped values (gridded)."""
-        cell_id = 0
-        ts = []
-        clamped = []
-        used = []
-        for (ax, last, lo, hi, stride), x in zip(self._axinfo, vals):
-            c = False
-            if x < lo:
-                x = lo
-                c = True
-            elif x > hi:
-                x = hi
-                c = True
-            if last < 0:  # single-value axis
-                ts.append(0.0)
-            else:
-                i = bisect_right(ax, x) - 1
-                if i > last:
-                    i = last
-                a = ax[i]
-                ts.append((x - a) / (ax[i + 1] - a))
-                cell_id += i * stride
-            clamped.append(c)
-            used.append(x)
-        return cell_id, _corner_weights(ts), tuple(clamped), used
-
-    def _locate_poly(self, vals: list[float]) -> tuple[list[float], tuple[bool, ...], list[float]]:
-        w = [1.0]
-        clamped = []
-        used = []
-        for x, lo, hi, inv in zip(vals, self._poly_lo, self._poly_hi, self._vc_inverse):
-            c = False
-            if x < lo:
-                x = lo
-                c = True
-            elif x > hi:
-                x = hi
-                c = True
-            t = (1.0 / x - 1.0 / lo) / (1.0 / hi - 1.0 / lo) if inv else (x - lo) / (hi - lo)
-            t = min(max(t, 0.0), 1.0)
-            s = 1.0 - t
-            nw = []
-            for wi in w:
-                nw.append(wi * s)
-                nw.append(wi * t)
-            w = nw
-            clamped.append(c)
-            used.append(x)
-        return w, tuple(clamped), used
-
     def _check_failed(self, cell_id: int, w: list[float], vals: list[float]) -> None:
         for c, idx in self._failed_corners[cell_id]:
             if w[c] != 0.0:
@@ -584,44 +534,54 @@ class Schedule:
                     f"whose design failed: {self._reasons[idx] or 'status 1'}"
                 )
 
-    def _gridded_coefs(self, vals: list[float]) -> tuple[list[float], tuple[bool, ...]]:
-        """Interpolated coefficients of both loops (flat, 6 per section) and the clamping flags.
+    # ------------------------------------------------------------------ the runtime's pieces
+    def coefficients(self, loops: tuple[str, ...] = LOOPS) -> GridCoefficients | PolytopicCoefficients:
+        """A new coefficient producer for a runner of ``loops`` (its own cache).
 
-        The velocity sections come first, the position sections start at
-        ``self._offset["position"]``.
+        Gridded: every loop's interpolated sections in one flat list (the kernels of
+        :meth:`filter` know their offsets); polytopic: the matrices of ``loops`` and
+        of their prefilters.
         """
-        # fast path for a point inside the grid; same arithmetic as _locate
-        cell_id = 0
-        ts = []
-        for (ax, last, lo, hi, stride), x in zip(self._axinfo, vals):
-            if x < lo or x > hi:
-                break
-            if last < 0:
-                ts.append(0.0)
-            else:
-                i = bisect_right(ax, x) - 1
-                if i > last:
-                    i = last
-                a = ax[i]
-                ts.append((x - a) / (ax[i + 1] - a))
-                cell_id += i * stride
-        else:
-            w = _corner_weights(ts)
-            if self._failed_corners[cell_id]:
-                self._check_failed(cell_id, w, vals)
-            return self._blocks[cell_id].dot(np.array(w)).tolist(), self._no_clamp
-        cell_id, w, clamped, _ = self._locate(vals)
-        if self._failed_corners[cell_id]:
-            self._check_failed(cell_id, w, vals)
-        return self._blocks[cell_id].dot(np.array(w)).tolist(), clamped
+        if self.method == "gridded":
+            return self._coefficients.fork()
+        parts = [p for lp in loops for p in (lp, f"{lp}_prefilter") if p == lp or self._has_prefilter[lp]]
+        return self._coefficients.fork(parts)
 
-    def _poly_matrices(self, loop: str, w: list[float]) -> tuple[np.ndarray, ...]:
-        stacked, (nx, nu, ny) = self._poly[loop]
-        v = np.array(w) @ stacked
-        a = nx * nx
-        b = a + nx * nu
-        c = b + ny * nx
-        return (v[:a].reshape(nx, nx), v[a:b].reshape(nx, nu), v[b:c].reshape(ny, nx), v[c:].reshape(ny, nu))
+    def filter(self, loop: str, *, anti_windup: bool = True) -> LoopFilter:
+        """A new runtime filter of ``loop`` (controller, prefilter, anti-windup), at rest.
+
+        It reads its coefficients from what :meth:`coefficients` produces.
+        """
+        if loop not in LOOPS:
+            raise _bad_loop(loop)
+        pf_key = f"{loop}_prefilter"
+        if self.method == "gridded":
+            feedback: Any = SosKernel(self._offset[loop], self._n_sections[loop])
+            prefilter: Any = (
+                IncrementalSosKernel(self._offset[pf_key], self._n_pf_sections[loop])
+                if self._has_prefilter[loop]
+                else None
+            )
+        else:
+            feedback = StateSpaceKernel(loop, self._poly[loop][1][0])
+            nf = self._poly[pf_key][1][0]
+            prefilter = StateSpaceKernel(pf_key, nf) if self._has_prefilter[loop] else None
+        return LoopFilter(feedback, prefilter, anti_windup=anti_windup)
+
+    def grid_sections(self, loop: str, *, prefilter: bool = False) -> np.ndarray:
+        """The sections of ``loop`` (or its prefilter) at every grid point, as the runtime
+        interpolates them: ``grid_shape + (n_sections, 6)``, ``a0 = 1`` at ok points,
+        zero rows at failed points (gridded tables; a copy)."""
+        if loop not in LOOPS:
+            raise _bad_loop(loop)
+        if self.method != "gridded":
+            raise LpvHinfError("a polytopic schedule has state-space controllers, not sections")
+        return (self._node_prefilter_sos if prefilter else self._node_sos)[loop].copy()
+
+    @property
+    def failed(self) -> np.ndarray:
+        """Grid-shaped bool array: the design of the point failed (``/status != 0``)."""
+        return self._status != 0
 
     def controller_at(self, loop: str, **params: float) -> ScheduledController:
         """The controller of ``loop`` at the given scheduling parameters.
@@ -655,11 +615,12 @@ class Schedule:
         vals = self._values(params)
         n = self._n_axes
         if self.method == "gridded":
-            cell_id, w, clamped, used = self._locate(vals)
+            producer = self._coefficients
+            cell_id, w, clamped, used = producer.locate(vals)
             if self._failed_corners[cell_id]:
                 self._check_failed(cell_id, w, vals)
             off = self._offset[loop]
-            every = self._blocks[cell_id].dot(np.array(w))
+            every = producer.interpolate(cell_id, w)
             coefs = every[off : off + 6 * self._n_sections[loop]].reshape(-1, 6)
             coefs[:, 3] = 1.0  # sum of the weights, 1 up to rounding; a0 is 1 by definition
             nf = self._n_pf_sections[loop]
@@ -685,9 +646,9 @@ class Schedule:
                 weights=np.array(w),
                 prefilter_sos=pf,
             )
-        w, clamped, used = self._locate_poly(vals)
-        mats = self._poly_matrices(loop, w)
-        pf_mats = self._poly_matrices(f"{loop}_prefilter", w)
+        w, clamped, used = self._coefficients.locate(vals)
+        mats = self._coefficients.matrices(loop, w)
+        pf_mats = self._coefficients.matrices(f"{loop}_prefilter", w)
         return ScheduledController(
             loop=loop,
             sample_time=self.sample_time,
@@ -709,88 +670,7 @@ class Schedule:
         )
 
 
-# ---------------------------------------------------------------------- filter kernels
-
-
-def _sos_run(c: list[float], off: int, s: list[float], x: float) -> tuple[float, list[float]]:
-    """One sample of a DF2T biquad cascade: output and the candidate next state.
-
-    ``c[off:]`` holds (at least) six coefficients ``b0 b1 b2 1 a1 a2`` per section,
-    ``s`` the states ``(s1, s2)`` of every section (``len(s) // 2`` sections).
-    ``y = b0 x + s1``, ``s1' = b1 x - a1 y + s2``, ``s2' = b2 x - a2 y``; the output
-    of a section is the input of the next.
-    """
-    ns: list[float] = []
-    app = ns.append
-    j = off
-    for k in range(0, len(s), 2):
-        y = c[j] * x + s[k]
-        app(c[j + 1] * x - c[j + 4] * y + s[k + 1])
-        app(c[j + 2] * x - c[j + 5] * y)
-        x = y
-        j += 6
-    return x, ns
-
-
-def _sos_free(c: list[float], off: int, s: list[float]) -> float:
-    """Output of the cascade from state ``s`` for a zero input (``v = b0 v + s1``)."""
-    v = 0.0
-    j = off
-    for k in range(0, len(s), 2):
-        v = c[j] * v + s[k]
-        j += 6
-    return v
-
-
-def _pf_run(c: list[float], off: int, s: list[float], x: float) -> tuple[float, list[float]]:
-    """One sample of a unit-DC prefilter cascade in incremental form: output and next state.
-
-    Per section (coefficients ``b0 b1 b2 1 a1 a2`` at ``c[j:]``, states ``s1, s2,
-    x_prev``): ``d = x - x_prev``, ``h = c0 d + s1``, ``s1' = c1 d - a1 h + s2``,
-    ``s2' = -a2 h``, ``x_prev' = x``, output ``x + h``, with ``c0 = b0 - 1`` and
-    ``c1 = b0 + b1 - 1 - a1``: the section ``F_k = 1 + (1 - z^-1) H_k``.
-    """
-    ns: list[float] = []
-    app = ns.append
-    j = off
-    for k in range(0, len(s), 3):
-        b0 = c[j]
-        a1 = c[j + 4]
-        d = x - s[k + 2]
-        h = (b0 - 1.0) * d + s[k]
-        app((b0 + c[j + 1] - 1.0 - a1) * d - a1 * h + s[k + 1])
-        app(-c[j + 5] * h)
-        app(x)
-        x = x + h
-        j += 6
-    return x, ns
-
-
-def _pf_steady(n_sections: int, r: float) -> list[float]:
-    """Incremental prefilter state at rest for the constant input ``r`` (every section passes ``r``)."""
-    return [0.0, 0.0, float(r)] * n_sections
-
-
-def _ss_steady(A: np.ndarray, B: np.ndarray, r: float) -> np.ndarray:
-    """State-space prefilter state at rest for the constant input ``r``: ``(I - A)^-1 B r``."""
-    n = A.shape[0]
-    if n == 0:
-        return np.zeros(0)
-    return np.linalg.solve(np.eye(n) - A, B[:, 0] * float(r))
-
-
-def _corner_weights(ts: list[float]) -> list[float]:
-    """Multilinear corner weights, axis 0 most significant: ``prod_k (t_k or 1 - t_k)``."""
-    if len(ts) == 2:
-        t0, t1 = ts
-        s0 = 1.0 - t0
-        s1 = 1.0 - t1
-        return [s0 * s1, s0 * t1, t0 * s1, t0 * t1]
-    w = [1.0]
-    for t in ts:
-        s = 1.0 - t
-        w = [v for wi in w for v in (wi * s, wi * t)]
-    return w
+# ---------------------------------------------------------------------- helpers
 
 
 class _GatheredBlocks:
@@ -837,7 +717,9 @@ class LoopRunner:
     coefficients are interpolated at every call from that call's parameters; the
     states are kept when they change (bumpless: the internal states are
     continuous, only the coefficients move).  Polytopic tables: the interpolated
-    state-space controller ``x[k+1] = A x + B e``, ``u = C x + D e``.
+    state-space controller ``x[k+1] = A x + B e``, ``u = C x + D e``.  Both run
+    in one :class:`~lpv_hinf.implement.loop_filter.LoopFilter`; only the
+    coefficient producer differs.
 
     :meth:`track` applies the whole control law ``u = C (F r - y)`` with the
     loop's prefilter ``F``; :meth:`step` runs ``C`` alone on an error the caller
@@ -853,15 +735,11 @@ class LoopRunner:
         self.loop = loop
         self.limit = _check_limit(limit)
         self.anti_windup = bool(anti_windup)
-        self._gridded = schedule.method == "gridded"
         self.saturated = False
         self._clamped: tuple[bool, ...] = (False,) * len(schedule.parameter_names)
-        self._last_vals: list[float] | None = None
-        self._last_coefs: Any = None
-        self._off = schedule._offset[loop] if self._gridded else 0
-        self._has_pf = schedule.has_prefilter(loop)
-        self._pf_off = schedule._offset.get(f"{loop}_prefilter", 0) if self._gridded else 0
-        self._pf_key = f"{loop}_prefilter"
+        self._coefs = schedule.coefficients((loop,)).at
+        self._filter = schedule.filter(loop, anti_windup=self.anti_windup)
+        self._filters = (self._filter,)
         self.reset()
 
     def reset(self, reference: float | None = None) -> None:
@@ -875,47 +753,32 @@ class LoopRunner:
             :meth:`track` call, so that the prefilter output starts at that
             reference (use ``reset(reference=0.0)`` for a step response from rest).
         """
-        n = self.schedule.n_states(self.loop)
-        self._s: Any = [0.0] * n if self._gridded else np.zeros(n)
+        self._filter.reset(reference)
         self.saturated = False
-        self._sf: Any = None  # the prefilter state, set at the first track() call
-        self._pf_start = None if reference is None else float(reference)
 
     @property
     def state(self) -> np.ndarray:
         """Copy of the state: ``(n_sections, 2)`` DF2T states ``(s1, s2)`` or ``(nx,)``."""
-        s = np.array(self._s, dtype=np.float64)
-        return s.reshape(-1, 2) if self._gridded else s
+        return self._filter.state_array()
 
     @state.setter
     def state(self, value: Any) -> None:
         v = np.asarray(value, dtype=np.float64).reshape(-1)
         if v.size != self.schedule.n_states(self.loop):
             raise LpvHinfError(f"state must have {self.schedule.n_states(self.loop)} values, got {v.size}")
-        self._s = v.tolist() if self._gridded else v.copy()
+        self._filter.load_state(v)
 
     @property
     def prefilter_state(self) -> np.ndarray | None:
         """Copy of the prefilter state, ``None`` before the first :meth:`track` call or
         without a prefilter: ``(n_sections, 3)`` incremental states ``(s1, s2, x_prev)``
         (gridded) or ``(nf,)`` (polytopic)."""
-        if self._sf is None:
-            return None
-        s = np.array(self._sf, dtype=np.float64)
-        return s.reshape(-1, 3) if self._gridded else s
+        return self._filter.prefilter_array()
 
     @property
     def clamped(self) -> dict[str, bool]:
         """Clamping flags of the last call's parameters."""
         return dict(zip(self.schedule.parameter_names, self._clamped))
-
-    def _coefs(self, vals: list[float]) -> list[float]:
-        if vals == self._last_vals:
-            return self._last_coefs
-        coefs, self._clamped = self.schedule._gridded_coefs(vals)
-        self._last_vals = vals
-        self._last_coefs = coefs
-        return coefs
 
     def step(self, error: float, **params: float) -> float:
         """Run one sample of the controller ``C`` on an error formed by the caller.
@@ -939,11 +802,10 @@ class LoopRunner:
         LpvHinfError
             Bad parameters or a failed grid point in the cell (state untouched).
         """
-        vals = self.schedule._values(params)
-        if self._gridded:
-            return self._feedback_sos(self._coefs(vals), float(error))
-        w, self._clamped, _ = self.schedule._locate_poly(vals)
-        return self._feedback_ss(w, float(error))
+        c, self._clamped = self._coefs(self.schedule._values(params))
+        u = self._filter.propose(c, float(error))
+        u, self.saturated = saturate(u, self.limit, c, self._filters)
+        return u
 
     def track(self, reference: float, measurement: float, **params: float) -> float:
         """Run one sample of ``u = C (F r - y)``.
@@ -968,60 +830,10 @@ class LoopRunner:
         LpvHinfError
             Bad parameters or a failed grid point in the cell (states untouched).
         """
-        vals = self.schedule._values(params)
-        r = float(reference)
-        if self._gridded:
-            coefs = self._coefs(vals)
-            if self._has_pf:
-                if self._sf is None:
-                    start = r if self._pf_start is None else self._pf_start
-                    self._sf = _pf_steady(self.schedule._n_pf_sections[self.loop], start)
-                r, self._sf = _pf_run(coefs, self._pf_off, self._sf, r)
-            return self._feedback_sos(coefs, r - float(measurement))
-        w, self._clamped, _ = self.schedule._locate_poly(vals)
-        if self._has_pf:
-            A, B, C, D = self.schedule._poly_matrices(self._pf_key, w)
-            if self._sf is None:
-                self._sf = _ss_steady(A, B, r if self._pf_start is None else self._pf_start)
-            xf = self._sf
-            self._sf = A @ xf + B[:, 0] * r
-            r = float(C[0] @ xf + D[0, 0] * r)
-        return self._feedback_ss(w, r - float(measurement))
-
-    def _feedback_sos(self, coefs: list[float], x: float) -> float:
-        lim = self.limit
-        s = self._s
-        off = self._off
-        u, ns = _sos_run(coefs, off, s, x)
-        if lim is not None and (u > lim or u < -lim):
-            self.saturated = True
-            if u > lim:
-                out = lim
-                hold = self.anti_windup and _sos_free(coefs, off, ns) > _sos_free(coefs, off, s)
-            else:
-                out = -lim
-                hold = self.anti_windup and _sos_free(coefs, off, ns) < _sos_free(coefs, off, s)
-            if not hold:
-                self._s = ns
-            return out
-        self.saturated = False
-        self._s = ns
-        return u
-
-    def _feedback_ss(self, w: list[float], x: float) -> float:
-        lim = self.limit
-        A, B, C, D = self.schedule._poly_matrices(self.loop, w)
-        xs = self._s
-        u = float(C[0] @ xs + D[0, 0] * x)
-        nxs = A @ xs + B[:, 0] * x
-        if lim is not None and (u > lim or u < -lim):
-            self.saturated = True
-            d = 1.0 if u > lim else -1.0
-            if not (self.anti_windup and d * float(C[0] @ (nxs - xs)) > 0.0):
-                self._s = nxs
-            return d * lim
-        self.saturated = False
-        self._s = nxs
+        c, self._clamped = self._coefs(self.schedule._values(params))
+        f = self._filter
+        u = f.propose(c, f.reference(c, float(reference)) - float(measurement))
+        u, self.saturated = saturate(u, self.limit, c, self._filters)
         return u
 
 
@@ -1045,23 +857,19 @@ class CascadeRunner:
     and ``current = sat(K_velocity(F_velocity(v_ref) - motor_velocity))``; both
     loops are interpolated at the same parameters (one lookup).  ``v_ref`` of the
     last call (the position controller's output, before the velocity prefilter)
-    is kept in :attr:`velocity_reference`.
+    is kept in :attr:`velocity_reference`.  Each loop is one
+    :class:`~lpv_hinf.implement.loop_filter.LoopFilter`; the velocity loop's
+    saturation direction drives the anti-windup of both.
     """
 
     def __init__(self, schedule: Schedule, *, limit: float | None = None, anti_windup: bool = True) -> None:
         self.schedule = schedule
         self.limit = _check_limit(schedule.current_limit if limit is None else limit)
         self.anti_windup = bool(anti_windup)
-        self._gridded = schedule.method == "gridded"
-        self._off = schedule._offset["position"] if self._gridded else 0
-        self._pf = (schedule.has_prefilter("velocity"), schedule.has_prefilter("position"))
-        self._pf_off = (
-            (schedule._offset.get("velocity_prefilter", 0), schedule._offset.get("position_prefilter", 0))
-            if self._gridded
-            else (0, 0)
-        )
-        self._last_vals: list[float] | None = None
-        self._last_coefs: Any = None
+        self._coefs = schedule.coefficients().at
+        self._velocity = schedule.filter("velocity", anti_windup=self.anti_windup)
+        self._position = schedule.filter("position", anti_windup=self.anti_windup)
+        self._filters = (self._velocity, self._position)
         self.saturated = False
         self.velocity_reference = 0.0
         self._clamped: tuple[bool, ...] = (False,) * len(schedule.parameter_names)
@@ -1078,40 +886,20 @@ class CascadeRunner:
             step's position reference and the first velocity reference the
             position loop computes.
         """
-        nv = self.schedule.n_states("velocity")
-        npos = self.schedule.n_states("position")
-        if self._gridded:
-            self._sv: Any = [0.0] * nv
-            self._sp: Any = [0.0] * npos
-        else:
-            self._sv = np.zeros(nv)
-            self._sp = np.zeros(npos)
-        self._sfv: Any = None
-        self._sfp: Any = None
-        self._pf_start = (
-            None if velocity_reference is None else float(velocity_reference),
-            None if position_reference is None else float(position_reference),
-        )
+        self._velocity.reset(velocity_reference)
+        self._position.reset(position_reference)
         self.saturated = False
         self.velocity_reference = 0.0
 
     @property
     def state(self) -> dict[str, np.ndarray]:
         """Copies of the states, ``{"velocity": ..., "position": ...}``."""
-        shape = (-1, 2) if self._gridded else (-1,)
-        return {
-            "velocity": np.array(self._sv, dtype=np.float64).reshape(shape),
-            "position": np.array(self._sp, dtype=np.float64).reshape(shape),
-        }
+        return {"velocity": self._velocity.state_array(), "position": self._position.state_array()}
 
     @property
     def prefilter_state(self) -> dict[str, np.ndarray | None]:
         """Copies of the prefilter states (see :attr:`LoopRunner.prefilter_state`)."""
-        shape = (-1, 3) if self._gridded else (-1,)
-        return {
-            name: None if s is None else np.array(s, dtype=np.float64).reshape(shape)
-            for name, s in (("velocity", self._sfv), ("position", self._sfp))
-        }
+        return {"velocity": self._velocity.prefilter_array(), "position": self._position.prefilter_array()}
 
     @property
     def clamped(self) -> dict[str, bool]:
@@ -1142,92 +930,11 @@ class CascadeRunner:
         LpvHinfError
             Bad parameters or a failed grid point in the cell (states untouched).
         """
-        sch = self.schedule
-        vals = sch._values(params)
-        lim = self.limit
-        pf_v, pf_p = self._pf
-        if self._gridded:
-            if vals == self._last_vals:
-                c = self._last_coefs
-            else:
-                c, self._clamped = sch._gridded_coefs(vals)
-                self._last_vals = vals
-                self._last_coefs = c
-            sp = self._sp
-            sv = self._sv
-            off = self._off
-            rp = float(position_ref)
-            if pf_p:
-                if self._sfp is None:
-                    start = self._pf_start[1]
-                    self._sfp = _pf_steady(sch._n_pf_sections["position"], rp if start is None else start)
-                rp, self._sfp = _pf_run(c, self._pf_off[1], self._sfp, rp)
-            vref, nsp = _sos_run(c, off, sp, rp - float(motor_position))
-            rv = vref
-            if pf_v:
-                if self._sfv is None:
-                    start = self._pf_start[0]
-                    self._sfv = _pf_steady(sch._n_pf_sections["velocity"], vref if start is None else start)
-                rv, self._sfv = _pf_run(c, self._pf_off[0], self._sfv, vref)
-            u, nsv = _sos_run(c, 0, sv, rv - float(motor_velocity))
-            self.velocity_reference = vref
-            if lim is not None and (u > lim or u < -lim):
-                self.saturated = True
-                aw = self.anti_windup
-                if u > lim:
-                    if not (aw and _sos_free(c, 0, nsv) > _sos_free(c, 0, sv)):
-                        self._sv = nsv
-                    if not (aw and _sos_free(c, off, nsp) > _sos_free(c, off, sp)):
-                        self._sp = nsp
-                    return lim
-                if not (aw and _sos_free(c, 0, nsv) < _sos_free(c, 0, sv)):
-                    self._sv = nsv
-                if not (aw and _sos_free(c, off, nsp) < _sos_free(c, off, sp)):
-                    self._sp = nsp
-                return -lim
-            self.saturated = False
-            self._sv = nsv
-            self._sp = nsp
-            return u
-        w, self._clamped, _ = sch._locate_poly(vals)
-        Ap, Bp, Cp, Dp = sch._poly_matrices("position", w)
-        Av, Bv, Cv, Dv = sch._poly_matrices("velocity", w)
-        xp = self._sp
-        xv = self._sv
-        rp = float(position_ref)
-        if pf_p:
-            Af, Bf, Cf, Df = sch._poly_matrices("position_prefilter", w)
-            if self._sfp is None:
-                start = self._pf_start[1]
-                self._sfp = _ss_steady(Af, Bf, rp if start is None else start)
-            xf = self._sfp
-            self._sfp = Af @ xf + Bf[:, 0] * rp
-            rp = float(Cf[0] @ xf + Df[0, 0] * rp)
-        ep = rp - float(motor_position)
-        vref = float(Cp[0] @ xp + Dp[0, 0] * ep)
-        nxp = Ap @ xp + Bp[:, 0] * ep
-        rv = vref
-        if pf_v:
-            Af, Bf, Cf, Df = sch._poly_matrices("velocity_prefilter", w)
-            if self._sfv is None:
-                start = self._pf_start[0]
-                self._sfv = _ss_steady(Af, Bf, vref if start is None else start)
-            xf = self._sfv
-            self._sfv = Af @ xf + Bf[:, 0] * vref
-            rv = float(Cf[0] @ xf + Df[0, 0] * vref)
-        ev = rv - float(motor_velocity)
-        u = float(Cv[0] @ xv + Dv[0, 0] * ev)
-        nxv = Av @ xv + Bv[:, 0] * ev
+        c, self._clamped = self._coefs(self.schedule._values(params))
+        fp = self._position
+        fv = self._velocity
+        vref = fp.propose(c, fp.reference(c, float(position_ref)) - float(motor_position))
+        u = fv.propose(c, fv.reference(c, vref) - float(motor_velocity))
         self.velocity_reference = vref
-        if lim is not None and (u > lim or u < -lim):
-            self.saturated = True
-            d = 1.0 if u > lim else -1.0
-            if not (self.anti_windup and d * float(Cv[0] @ (nxv - xv)) > 0.0):
-                self._sv = nxv
-            if not (self.anti_windup and d * float(Cp[0] @ (nxp - xp)) > 0.0):
-                self._sp = nxp
-            return d * lim
-        self.saturated = False
-        self._sv = nxv
-        self._sp = nxp
+        u, self.saturated = saturate(u, self.limit, c, self._filters)
         return u
