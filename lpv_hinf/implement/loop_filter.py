@@ -111,12 +111,13 @@ def prefilter_run(c: Sequence[float], off: int, s: Sequence[float], x: float) ->
 
 def _compile(name: str, lines: list[str]) -> Callable[..., Any]:
     scope: dict[str, Any] = {}
-    exec(compile("\n".join(lines), f"<lpv_hinf {name}>", "exec"), scope)  # noqa: S102 - generated above
+    exec(compile("\n".join(lines), f"<lpv_hinf {name}>", "exec"), scope)
     return scope[name]
 
 
 def _unpack(prefix: str, n: int) -> str:
-    return ", ".join(f"{prefix}{k}" for k in range(n)) + ","
+    """Unpacking targets ``s0, s1, ...,`` (``[]`` for none: the state must be empty)."""
+    return ", ".join(f"{prefix}{k}" for k in range(n)) + "," if n else "[]"
 
 
 def _gen_sos_run(off: int, n: int) -> Callable[[Sequence[float], Sequence[float], float], tuple]:
