@@ -9,7 +9,10 @@ outside the grid, exact grid values, held stretches, a reset in the middle), wit
 saturation and anti-windup, over gridded tables (two axes with a failed grid point, three axes
 with a single-value axis) and polytopic tables, each with and without reference prefilters.
 Every output, saturation flag, clamping flag, velocity reference, raised error and (every
-50 samples) every controller and prefilter state is compared with exact equality.
+50 samples) every controller and prefilter state is compared with exact equality.  The
+runtime's interpolation and its state-space filters use numpy (BLAS dot and matrix products,
+LAPACK solve); ``blas_canary`` records their bits on fixed data, and the comparison is skipped
+(with that reason) on a machine whose numpy rounds them differently from the recording one.
 """
 
 from __future__ import annotations
@@ -296,6 +299,23 @@ def run_case(table: str, prefilters: bool) -> dict[str, np.ndarray]:
     return out
 
 
+def blas_canary() -> np.ndarray:
+    """The numpy/BLAS operations the runtime uses, on fixed data: the recorded bits assume
+    that this machine rounds them exactly as the recording machine did."""
+    rng = np.random.default_rng(2026)
+    block, w = rng.standard_normal((108, 4)), rng.random(4)
+    stacked, A, x = rng.standard_normal((4, 30)), rng.standard_normal((4, 4)), rng.standard_normal(4)
+    return np.concatenate(
+        [
+            block.dot(np.array(w.tolist())),
+            w @ stacked,
+            A @ x,
+            A[0] @ x[:, None],
+            np.linalg.solve(np.eye(4) - 0.1 * A, x),
+        ]
+    )
+
+
 @pytest.fixture(scope="module")
 def reference() -> dict[str, np.ndarray]:
     with np.load(REFERENCE) as f:
@@ -304,6 +324,8 @@ def reference() -> dict[str, np.ndarray]:
 
 @pytest.mark.parametrize("table,prefilters", CASES)
 def test_runners_reproduce_the_recorded_outputs_bit_for_bit(reference, table, prefilters):
+    if not np.array_equal(blas_canary(), reference["blas_canary"]):  # pragma: no cover - other platform
+        pytest.skip("numpy/BLAS here rounds differently from the machine that recorded the reference")
     got = run_case(table, prefilters)
     for key, arr in got.items():
         want = reference[key]
@@ -326,7 +348,7 @@ def test_reference_scenarios_exercise_what_they_claim(reference):
 
 
 if __name__ == "__main__":  # record the reference (only when the runtime's behaviour is meant to change)
-    data: dict[str, np.ndarray] = {}
+    data: dict[str, np.ndarray] = {"blas_canary": blas_canary()}
     for case in CASES:
         data.update(run_case(*case))
     np.savez_compressed(REFERENCE, **data)
