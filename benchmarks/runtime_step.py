@@ -9,9 +9,10 @@ stable sections; optionally with reference prefilters (2 sections per loop).
 
 Each configuration is timed like section 5 of benchmarks/run.py (one ``perf_counter_ns``
 pair around every call, parameters on a smooth sweep through the grid that moves every
-sample, or held at the grid centre); the runs of "before" and "after" alternate in
-rounds and the median over all calls is reported, with the ratio.  The outputs of both
-runtimes are compared bit for bit on the way.
+sample, or held at the grid centre).  A "before" and an "after" runner run in lockstep,
+both called at every sample in alternating order, so that the load of a shared machine
+hits both alike; the medians over all calls are reported, with their ratio and the median
+of the per-sample ratios.  The outputs of both runtimes are compared bit for bit.
 
     OMP_NUM_THREADS=1 PYTHONPATH=. python benchmarks/runtime_step.py [--rev 5f0e86b] [--steps 20000]
 """
@@ -102,21 +103,29 @@ def make_table(n: int, n_vel: int, n_pos: int, n_pf: int) -> ScheduleTable:
     return t
 
 
-def time_steps(mod: ModuleType, table: ScheduleTable, params: list[dict[str, float]], inputs: np.ndarray):
-    """Per-call times [ns] and outputs of a fresh CascadeRunner of ``mod`` over the sequence."""
-    run = mod.CascadeRunner(mod.Schedule.from_table(table))
-    step = run.step
+def time_paired(
+    mods: tuple[ModuleType, ModuleType],
+    table: ScheduleTable,
+    params: list[dict[str, float]],
+    inputs: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-call times [ns] (n, 2) and outputs (n, 2) of a fresh CascadeRunner of each module,
+    run in lockstep: every sample calls both, in alternating order, so that a change of the
+    machine's load hits both alike."""
+    steps = [mod.CascadeRunner(mod.Schedule.from_table(table)).step for mod in mods]
     n = len(params)
-    ts = np.empty(n)
-    out = np.empty(n)
+    ts = np.empty((n, 2))
+    out = np.empty((n, 2))
     pc = time.perf_counter_ns
     for i in range(n):
         a, b, c = inputs[i]
         p = params[i]
-        t0 = pc()
-        u = step(a, b, c, **p)
-        ts[i] = pc() - t0
-        out[i] = u
+        for j in (0, 1) if i % 2 else (1, 0):
+            step = steps[j]
+            t0 = pc()
+            u = step(a, b, c, **p)
+            ts[i, j] = pc() - t0
+            out[i, j] = u
     return ts, out
 
 
@@ -124,7 +133,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rev", default="5f0e86b", help="git revision of the 'before' scheduler")
     ap.add_argument("--steps", type=int, default=20000, help="calls per run")
-    ap.add_argument("--rounds", type=int, default=3, help="alternating before/after rounds")
+    ap.add_argument("--rounds", type=int, default=3, help="runs per configuration")
     ap.add_argument("--json", type=Path, default=None, help="write the results here")
     args = ap.parse_args(argv)
     before = load_before(args.rev)
@@ -146,19 +155,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         ]  # fmt: skip
         mid = [{m: 0.5 * (lo[m] + hi[m]) for m in names}] * n
         for what, params in (("moving", moving), ("constant", mid)):
-            times: dict[str, list[np.ndarray]] = {"before": [], "after": []}
-            outs = {}
-            for _ in range(args.rounds):
-                for key, mod in (("before", before), ("after", after)):
-                    ts, out = time_steps(mod, table, params, inputs)
-                    times[key].append(ts)
-                    outs[key] = out
-            med = {key: float(np.median(np.concatenate(v)) / 1e3) for key, v in times.items()}
-            same = bool(np.array_equal(outs["before"], outs["after"]))
+            runs = [time_paired((before, after), table, params, inputs) for _ in range(args.rounds)]
+            ts = np.concatenate([r[0] for r in runs])
+            med = {"before": float(np.median(ts[:, 0]) / 1e3), "after": float(np.median(ts[:, 1]) / 1e3)}
+            same = all(np.array_equal(r[1][:, 0], r[1][:, 1]) for r in runs)
             row = {
                 "before_median_us": med["before"],
                 "after_median_us": med["after"],
                 "ratio": med["after"] / med["before"],
+                "median_paired_ratio": float(np.median(ts[:, 1] / ts[:, 0])),
                 "outputs_bit_identical": same,
             }
             results[f"{label}, parameters {what}"] = row

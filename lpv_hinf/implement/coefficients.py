@@ -82,6 +82,7 @@ class GridCoefficients:
         self._reset_cache()
 
     def _reset_cache(self) -> None:
+        self._w = np.empty(4)
         self._vals: list[float] | None = None
         self._coefs: list[float] = []
         self._clamped = self._no_clamp
@@ -146,10 +147,18 @@ class GridCoefficients:
                 t1 = (x1 - lo1) / d1
                 s0 = 1.0 - t0
                 s1 = 1.0 - t1
-                w = [s0 * s1, s0 * t1, t0 * s1, t0 * t1]
+                w0 = s0 * s1
+                w1 = s0 * t1
+                w2 = t0 * s1
+                w3 = t0 * t1
                 if failed:
-                    self._check_failed(cell_id, w, vals)
-                coefs = block.dot(np.array(w)).tolist()
+                    self._check_failed(cell_id, [w0, w1, w2, w3], vals)
+                wa = self._w  # corner_weights(), into this producer's own array
+                wa[0] = w0
+                wa[1] = w1
+                wa[2] = w2
+                wa[3] = w3
+                coefs = block.dot(wa).tolist()
                 self._vals = vals
                 self._coefs = coefs
                 self._clamped = self._no_clamp

@@ -12,6 +12,15 @@ real-time use is described in ``docs/runtime.md``.
 * :class:`CascadeRunner` - the position loop around the velocity loop, the current
   command limited by the drive's current limit.
 
+Both runners are thin shells: each loop is one
+:class:`~lpv_hinf.implement.loop_filter.LoopFilter` (controller, prefilter,
+state, saturation and anti-windup, written once for both kinds of table), fed by
+a coefficient producer of :mod:`lpv_hinf.implement.coefficients` that
+:meth:`Schedule.coefficients` hands out (gridded: interpolated sections;
+polytopic: combined vertex matrices).  Gridded and polytopic schedules differ
+only in that producer and in the kernels :meth:`Schedule.filter` puts in the
+filter (biquad cascade or state space).
+
 Two degrees of freedom
 ----------------------
 Both loops apply ``u = C (F r - y)``: the reference goes through the loop's
