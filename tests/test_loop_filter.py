@@ -156,3 +156,15 @@ def test_runners_share_nothing_mutable(make):
         q = {n: lo[n] * (1.0 + 0.001 * i) for n in names}
         assert a.step(0.1, 0.0, 0.01, **p) == c.step(0.1, 0.0, 0.01, **p)
         assert b.track(0.2, 0.01, **q) == d.track(0.2, 0.01, **q)
+
+
+@pytest.mark.parametrize("make", [gridded_two_axes, polytopic])
+def test_runners_pickle_mid_run_and_continue_identically(make):
+    sched = Schedule.from_table(make(True))
+    lo = {n: float(sched.axes[n][0]) * 1.1 for n in sched.parameter_names}
+    run = CascadeRunner(sched)
+    for i in range(20):
+        run.step(0.1 * i, 0.0, 0.0, **lo)
+    twin = pickle.loads(pickle.dumps(run))
+    for i in range(50):
+        assert twin.step(1.0, 0.01 * i, 0.0, **lo) == run.step(1.0, 0.01 * i, 0.0, **lo)

@@ -297,6 +297,15 @@ class LoopFilter:
         self._pf_run = None if prefilter is None else prefilter.run
         self.reset()
 
+    def __getstate__(self) -> dict[str, Any]:
+        # the kernels' generated functions are rebuilt from the kernels, not pickled
+        return {k: v for k, v in self.__dict__.items() if k not in ("_run", "_pf_run")}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._run = self.feedback.run
+        self._pf_run = None if self.prefilter is None else self.prefilter.run
+
     def reset(self, reference: float | None = None) -> None:
         """Zero the controller state; restart the prefilter (at rest for ``reference``,
         default: the first reference it is given)."""

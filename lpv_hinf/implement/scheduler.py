@@ -18,7 +18,7 @@ state, saturation and anti-windup, written once for both kinds of table), fed by
 a coefficient producer of :mod:`lpv_hinf.implement.coefficients` that
 :meth:`Schedule.coefficients` hands out (gridded: interpolated sections;
 polytopic: combined vertex matrices).  Gridded and polytopic schedules differ
-only in that producer and in the kernels :meth:`Schedule.filter` puts in the
+only in that producer and in the kernels :meth:`Schedule.loop_filter` puts in the
 filter (biquad cascade or state space).
 
 Two degrees of freedom
@@ -548,7 +548,7 @@ class Schedule:
         """A new coefficient producer for a runner of ``loops`` (its own cache).
 
         Gridded: every loop's interpolated sections in one flat list (the kernels of
-        :meth:`filter` know their offsets); polytopic: the matrices of ``loops`` and
+        :meth:`loop_filter` know their offsets); polytopic: the matrices of ``loops`` and
         of their prefilters.
         """
         if self.method == "gridded":
@@ -556,7 +556,7 @@ class Schedule:
         parts = [p for lp in loops for p in (lp, f"{lp}_prefilter") if p == lp or self._has_prefilter[lp]]
         return self._coefficients.fork(parts)
 
-    def filter(self, loop: str, *, anti_windup: bool = True) -> LoopFilter:
+    def loop_filter(self, loop: str, *, anti_windup: bool = True) -> LoopFilter:
         """A new runtime filter of ``loop`` (controller, prefilter, anti-windup), at rest.
 
         It reads its coefficients from what :meth:`coefficients` produces.
@@ -747,7 +747,7 @@ class LoopRunner:
         self.saturated = False
         self._clamped: tuple[bool, ...] = (False,) * len(schedule.parameter_names)
         self._coefs = schedule.coefficients((loop,)).at
-        self._filter = schedule.filter(loop, anti_windup=self.anti_windup)
+        self._filter = schedule.loop_filter(loop, anti_windup=self.anti_windup)
         self._filters = (self._filter,)
         self.reset()
 
@@ -876,8 +876,8 @@ class CascadeRunner:
         self.limit = _check_limit(schedule.current_limit if limit is None else limit)
         self.anti_windup = bool(anti_windup)
         self._coefs = schedule.coefficients().at
-        self._velocity = schedule.filter("velocity", anti_windup=self.anti_windup)
-        self._position = schedule.filter("position", anti_windup=self.anti_windup)
+        self._velocity = schedule.loop_filter("velocity", anti_windup=self.anti_windup)
+        self._position = schedule.loop_filter("position", anti_windup=self.anti_windup)
         self._filters = (self._velocity, self._position)
         self.saturated = False
         self.velocity_reference = 0.0
