@@ -28,7 +28,16 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["GridCoefficients", "PolytopicCoefficients", "corner_weights"]
+__all__ = ["GridCoefficients", "PolytopicCoefficients", "clamp", "corner_weights"]
+
+
+def clamp(x: float, lo: float, hi: float) -> tuple[float, bool]:
+    """``x`` clamped to ``[lo, hi]`` and whether it was outside."""
+    if x < lo:
+        return lo, True
+    if x > hi:
+        return hi, True
+    return x, False
 
 
 def corner_weights(ts: Sequence[float]) -> list[float]:
@@ -104,13 +113,7 @@ class GridCoefficients:
         clamped = []
         used = []
         for (ax, last, lo, hi, stride), x in zip(self._axinfo, vals):
-            c = False
-            if x < lo:
-                x = lo
-                c = True
-            elif x > hi:
-                x = hi
-                c = True
+            x, c = clamp(x, lo, hi)
             if last < 0:  # single-value axis
                 ts.append(0.0)
             else:
@@ -228,13 +231,7 @@ class PolytopicCoefficients:
         clamped = []
         used = []
         for x, (lo, hi, inv) in zip(vals, self._axinfo):
-            c = False
-            if x < lo:
-                x = lo
-                c = True
-            elif x > hi:
-                x = hi
-                c = True
+            x, c = clamp(x, lo, hi)
             t = (1.0 / x - 1.0 / lo) / (1.0 / hi - 1.0 / lo) if inv else (x - lo) / (hi - lo)
             t = min(max(t, 0.0), 1.0)
             s = 1.0 - t

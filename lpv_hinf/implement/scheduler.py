@@ -434,12 +434,16 @@ class Schedule:
         grid-shaped), ``None`` when the table has none."""
         return self._current_limit
 
-    def n_sections(self, loop: str) -> int:
-        """Number of second-order sections of ``loop`` (gridded tables)."""
+    def _sections_only(self, loop: str, what: str) -> None:
+        """Refuse an unknown loop, and a polytopic schedule where sections are asked for."""
         if loop not in LOOPS:
             raise _bad_loop(loop)
         if self.method != "gridded":
-            raise LpvHinfError("a polytopic schedule has state-space controllers, not sections")
+            raise LpvHinfError(f"a polytopic schedule has state-space {what}, not sections")
+
+    def n_sections(self, loop: str) -> int:
+        """Number of second-order sections of ``loop`` (gridded tables)."""
+        self._sections_only(loop, "controllers")
         return self._n_sections[loop]
 
     def has_prefilter(self, loop: str) -> bool:
@@ -450,10 +454,7 @@ class Schedule:
 
     def n_prefilter_sections(self, loop: str) -> int:
         """Number of prefilter sections of ``loop`` in the table (gridded tables)."""
-        if loop not in LOOPS:
-            raise _bad_loop(loop)
-        if self.method != "gridded":
-            raise LpvHinfError("a polytopic schedule has state-space prefilters, not sections")
+        self._sections_only(loop, "prefilters")
         return self._n_pf_sections[loop]
 
     def n_prefilter_states(self, loop: str) -> int:
@@ -581,10 +582,7 @@ class Schedule:
         """The sections of ``loop`` (or its prefilter) at every grid point, as the runtime
         interpolates them: ``grid_shape + (n_sections, 6)``, ``a0 = 1`` at ok points,
         zero rows at failed points (gridded tables; a copy)."""
-        if loop not in LOOPS:
-            raise _bad_loop(loop)
-        if self.method != "gridded":
-            raise LpvHinfError("a polytopic schedule has state-space controllers, not sections")
+        self._sections_only(loop, "prefilters" if prefilter else "controllers")
         return (self._node_prefilter_sos if prefilter else self._node_sos)[loop].copy()
 
     @property
