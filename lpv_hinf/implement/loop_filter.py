@@ -363,7 +363,7 @@ def saturate(u: float, limit: float | None, coefs: Any, filters: Sequence[LoopFi
     tuple (float, bool)
         The limited output and whether it saturated.  Unlimited: every filter
         commits its candidate state; saturated in direction ``d``: every filter
-        :meth:`~LoopFilter.settle` s with ``d``.
+        settles with ``d`` (:meth:`LoopFilter.settle`).
     """
     if limit is not None and (u > limit or u < -limit):
         d = 1.0 if u > limit else -1.0
