@@ -11,6 +11,12 @@ from .._exports import lazy_exports
 
 _MODULES: dict[str, tuple[str, ...]] = {
     "codegen": ("export_c",),
+    "coefficients": (
+        "GridCoefficients",
+        "PolytopicCoefficients",
+        "clamp",
+        "corner_weights",
+    ),
     "discrete": (
         "DEFAULT_SAMPLE_TIME",
         "discretize",
@@ -23,6 +29,16 @@ _MODULES: dict[str, tuple[str, ...]] = {
         "sos_response",
         "prefilter_sections",
         "IDENTITY_SECTION",
+    ),
+    "loop_filter": (
+        "LoopFilter",
+        "SosKernel",
+        "IncrementalSosKernel",
+        "StateSpaceKernel",
+        "saturate",
+        "sos_run",
+        "sos_free",
+        "prefilter_run",
     ),
     "scheduler": (
         "Schedule",
