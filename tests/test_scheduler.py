@@ -819,3 +819,28 @@ def test_polytopic_prefilter_runs_and_starts_at_rest():
     for k in range(100):
         i = cas.step(float(k > 5), 0.0, 0.0, **p)
         assert i == pytest.approx(lv.track(lp.track(float(k > 5), 0.0, **p), 0.0, **p), rel=1e-12, abs=1e-12)
+
+
+def test_controller_as_python_control_system(sched):
+    """``ScheduledController.system()`` is the same filter as the sections / matrices: its
+    response to random input equals ``scipy.signal.sosfilt`` (gridded) and the hand-run
+    state recursion (polytopic); ``prefilter_system()`` is a unit static gain without a
+    prefilter."""
+    e = np.random.default_rng(5).standard_normal(400)
+    c = sched.controller_at("velocity", link_inertia=1234.0, stiffness=2.2e6)
+    K = c.system()
+    assert isinstance(K, control.StateSpace) and K.dt == sched.sample_time
+    y = control.forced_response(K, U=e).outputs
+    ref = sig.sosfilt(c.sos, e)
+    np.testing.assert_allclose(y, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+    F = c.prefilter_system()
+    assert F.nstates == 0 or np.allclose(control.forced_response(F, U=e).outputs, e)
+    poly = Schedule.from_table(_poly_table("multilinear in (link_inertia, stiffness)"))
+    cp = poly.controller_at("velocity", link_inertia=1300.0, stiffness=2e6)
+    Kp = cp.system()
+    A, B, C, D = cp.ss
+    xs, want = np.zeros(A.shape[0]), []
+    for x in e:
+        want.append(float(C[0] @ xs + D[0, 0] * x))
+        xs = A @ xs + B[:, 0] * x
+    np.testing.assert_allclose(control.forced_response(Kp, U=e).outputs, want, rtol=1e-9, atol=1e-12)

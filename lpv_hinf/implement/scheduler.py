@@ -231,6 +231,32 @@ class ScheduledController:
     prefilter_sos: np.ndarray | None = None
     prefilter_ss: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
+    def system(self) -> Any:
+        """The feedback controller ``e -> u`` as a discrete ``control.StateSpace`` (``dt`` =
+        the sample time): the sections in cascade (gridded) or the interpolated matrices
+        (polytopic)."""
+        return _as_statespace(self.sos, self.ss, self.sample_time)
+
+    def prefilter_system(self) -> Any:
+        """The reference prefilter ``F`` as a discrete ``control.StateSpace`` (a static unit
+        gain when the table has none)."""
+        return _as_statespace(self.prefilter_sos, self.prefilter_ss, self.sample_time)
+
+
+def _as_statespace(sos: np.ndarray | None, ss: tuple[np.ndarray, ...] | None, Ts: float) -> Any:
+    import control
+
+    from .discrete import sos_ss
+
+    if sos is not None:
+        return sos_ss(np.asarray(sos, float), Ts)
+    if ss is not None:
+        A, B, C, D = (np.atleast_2d(np.asarray(m, float)) for m in ss)
+        if A.size == 0:
+            return control.ss([], [], [], D, Ts)
+        return control.ss(A, B, C, D, Ts)
+    return control.ss([], [], [], [[1.0]], Ts)
+
 
 def _bad_loop(loop: Any) -> LpvHinfError:
     return LpvHinfError(f"unknown loop {loop!r}: expected 'velocity' or 'position'")
