@@ -83,6 +83,12 @@ def discretize(K: control.LTI, Ts: float, *, prewarp: float | None = None) -> np
 
     Returns the sos array (see :func:`to_sos`); use :func:`sos_ss` to get a
     state-space model for analysis.
+
+    A PI ``(s + 10)/s`` at 1 kHz: one section, its integrator exactly at ``z = 1``.
+
+    >>> import control
+    >>> discretize(control.tf([1, 10], [1, 0]), 1e-3).round(6).tolist()
+    [[1.005, -0.995, 0.0, 1.0, -1.0, 0.0]]
     """
     from ..synthesis.reduce import zpk
 

@@ -211,6 +211,13 @@ def axis_ss(axis: AxisParameters) -> control.StateSpace:
 
     The motor-velocity channel equals ``Kt * motor_tf(axis)`` (eq. 2); the link
     channel equals ``Kt * motor_tf * s*Kr*link_tf / s`` (eq. 3 times eq. 2).
+
+    >>> ax = AxisParameters(motor_inertia=4e-3, link_inertia=300.0, gear_ratio=120.0,
+    ...                     stiffness=1.2e6, damping=400.0, motor_friction=5e-3,
+    ...                     link_friction=3.0, torque_constant=0.8)
+    >>> G = axis_ss(ax)
+    >>> G.nstates, G.ninputs, G.noutputs
+    (3, 1, 2)
     """
     Jm, Jl, Kr = axis.motor_inertia, axis.link_inertia, axis.gear_ratio
     K, b, Bm, Bl, Kt = (
