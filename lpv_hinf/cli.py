@@ -18,6 +18,7 @@ from typing import Any
 
 from . import __version__
 from .errors import LpvHinfError
+from .synthesis.sdp import SOLVERS
 
 __all__ = ["main"]
 
@@ -53,7 +54,7 @@ def _parser() -> argparse.ArgumentParser:
         "or auto (default: model-matching with the four-block weights, none otherwise)",
     )
     d.add_argument("--out", type=Path, default=Path("out"), help="output directory (default: out)")
-    d.add_argument("--solver", choices=["CLARABEL", "SCS", "CVXOPT"], default=None)
+    d.add_argument("--solver", choices=list(SOLVERS), default=None)
     d.add_argument("--sample-time", type=float, default=None, help="controller sample time [s]")
     d.add_argument("--no-baseline", action="store_true", help="skip the PI yardsticks")
     d.add_argument(
@@ -114,7 +115,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     s.add_argument(
         "--solver",
-        choices=["CLARABEL", "SCS", "CVXOPT"],
+        choices=list(SOLVERS),
         default=None,
         help="conic solver of the LMIs (default: the grid file's, else CLARABEL)",
     )

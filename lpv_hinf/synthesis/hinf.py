@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import control
-import cvxpy as cp
 import numpy as np
 import slycot
 
@@ -38,6 +37,7 @@ from .genplant import GeneralizedPlant
 from .lmi import hinfsyn_lmi, lmi_gamma
 from .pole_region import PoleRegion
 from .riccati import hinfsyn_riccati, riccati_assumptions
+from .sdp import installed_solvers
 
 __all__ = ["SynthesisResult", "synthesize", "minimal_plant"]
 
@@ -83,7 +83,8 @@ def _central(P: control.StateSpace, gamma: float) -> control.StateSpace | None:
 
 #: (solver, back-off) pairs tried in turn for a region-constrained synthesis (measured on the
 #: four-block velocity plants: Clarabel and CVXOPT each fail on some plants where the other
-#: succeeds; a larger back-off helps where the reconstruction at the optimum is singular)
+#: succeeds; a larger back-off helps where the reconstruction at the optimum is singular);
+#: the solvers are those of :data:`lpv_hinf.synthesis.sdp.SOLVERS`
 REGION_ATTEMPTS: tuple[tuple[str, float], ...] = (
     ("CLARABEL", 0.05),
     ("CVXOPT", 0.05),
@@ -98,7 +99,7 @@ def _region_synthesis(P, gp, region, solver, backoff, info):
     attempts = [(solver, backoff)] + [a for a in REGION_ATTEMPTS if a != (solver, backoff)]
     errors = []
     for sv, bo in attempts:
-        if sv not in cp.installed_solvers():
+        if sv not in installed_solvers():
             continue
         try:
             res = hinfsyn_lmi(P, gp.ny, gp.nu, solver=sv, backoff=bo, pole_region=region)

@@ -56,11 +56,10 @@ from ..errors import InfeasibleError, SolverError, SynthesisError
 from .genplant import partition
 from .pole_region import PoleRegion, in_region
 from .scaling import balancing_transform, scale_plant, unscale_controller
+from .sdp import SOLVERS
 
-__all__ = ["HinfLmiResult", "hinfsyn_lmi", "lmi_gamma", "SOLVERS", "BACKOFF_LADDER", "DEFAULT_BACKOFF"]
+__all__ = ["HinfLmiResult", "hinfsyn_lmi", "lmi_gamma", "BACKOFF_LADDER", "DEFAULT_BACKOFF"]
 
-#: Conic solvers accepted by :func:`hinfsyn_lmi` (cvxpy names).
-SOLVERS: tuple[str, ...] = ("CLARABEL", "SCS", "CVXOPT")
 
 
 @functools.lru_cache(maxsize=1)

@@ -148,6 +148,7 @@ import scipy.linalg as la
 import slycot
 
 from ..errors import InfeasibleError, SolverError, SynthesisError
+from .sdp import check_solver, null_space, solve, solved
 
 __all__ = [
     "GriddedLPV",
@@ -159,11 +160,7 @@ __all__ = [
     "LpvSynResult",
     "lpv_norm",
     "lpv_synthesis",
-    "SDP_SOLVERS",
 ]
-
-#: Conic solvers (cvxpy names) able to solve the semidefinite programs here.
-SDP_SOLVERS: tuple[str, ...] = ("CLARABEL", "SCS", "CVXOPT", "MOSEK")
 
 _DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
     # The gridded LPV LMIs are badly conditioned near the optimum (Lyapunov
@@ -559,31 +556,6 @@ def _rate_vertices(
 # ==========================================================================
 
 
-def _check_solver(solver: Any) -> str:
-    if not isinstance(solver, str):
-        raise SolverError(f"solver must be a cvxpy solver name (str), got {solver!r}")
-    s = solver.upper()
-    if s not in SDP_SOLVERS:
-        raise SolverError(f"unknown or non-SDP solver {solver!r}; choose one of {', '.join(SDP_SOLVERS)}")
-    if s not in cp.installed_solvers():
-        raise SolverError(f"solver {s} is not installed (installed: {', '.join(cp.installed_solvers())})")
-    return s
-
-
-def _solve(problem: cp.Problem, solver: str, options: dict[str, Any]) -> float:
-    t0 = time.perf_counter()
-    try:
-        problem.solve(solver=solver, **{"warm_start": False, **options})  # reproducible re-solves
-    except (cp.error.SolverError, ArithmeticError, np.linalg.LinAlgError) as exc:
-        # (CVXOPT can raise ZeroDivisionError from inside its iterations.)
-        raise SolverError(f"{solver} failed: {type(exc).__name__}: {exc}") from None
-    return time.perf_counter() - t0
-
-
-def _ok(problem: cp.Problem) -> bool:
-    return problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
-
-
 def _state_scaling(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
     """One diagonal scaling ``d`` (``x = diag(d) x~``) for the whole grid.
 
@@ -629,15 +601,6 @@ def _frequency_scale(A: np.ndarray) -> float:
     return float(2.0 ** np.round(0.5 * (np.log2(ev.min()) + np.log2(ev.max()))))
 
 
-def _null(M: np.ndarray) -> np.ndarray:
-    """Orthonormal basis of the null space of ``M`` (SVD)."""
-    if M.shape[0] == 0:
-        return np.eye(M.shape[1])
-    _, s, vt = la.svd(M)
-    tol = max(M.shape) * np.finfo(float).eps * (s[0] if s.size else 1.0)
-    return vt[int(np.sum(s > tol)) :].T
-
-
 def _annihilator(Bx: np.ndarray, Dz: np.ndarray) -> np.ndarray:
     """A basis ``N`` of the null space of ``[Bx Dz]`` (``Bx`` acts on the states).
 
@@ -650,11 +613,11 @@ def _annihilator(Bx: np.ndarray, Dz: np.ndarray) -> np.ndarray:
     n = Bx.shape[1]
     if Dz.shape[0] and np.linalg.matrix_rank(Dz) == Dz.shape[0]:
         Dp = la.pinv(Dz)
-        U = _null(Dz)
+        U = null_space(Dz)
         top = np.hstack([np.eye(n), np.zeros((n, U.shape[1]))])
         bot = np.hstack([-Dp @ Bx, U])
         return np.vstack([top, bot])
-    return _null(np.hstack([Bx, Dz]))
+    return null_space(np.hstack([Bx, Dz]))
 
 
 def _sym(M: cp.Expression) -> cp.Expression:
@@ -836,7 +799,7 @@ def lpv_norm(
     """
     if not isinstance(sys, GriddedLPV):
         raise SynthesisError(f"lpv_norm expects a GriddedLPV, got {type(sys).__name__}")
-    solver = _check_solver(solver)
+    solver = check_solver(solver)
     options = _options(solver, solver_options)
     names = sys.parameter_names
     bas = _normalize_basis(basis, names)
@@ -914,13 +877,13 @@ def lpv_norm(
             cons.append(_sym(_unvec(Phi @ z + g * phig + c, mk)) << -eps * np.eye(mk))
     prob = cp.Problem(cp.Minimize(g), cons)
     build = time.perf_counter() - t0
-    solve_time = _solve(prob, solver, options)
+    solve_time = solve(prob, solver, options)
     if prob.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
         raise InfeasibleError(
             f"LPV bounded-real LMIs are infeasible ({solver}: {prob.status}); "
             "is A(rho) stable at every grid point, and is the basis rich enough?"
         )
-    if not _ok(prob) or g.value is None:
+    if not solved(prob) or g.value is None:
         raise SolverError(
             f"{solver} returned no usable solution (status {prob.status}); the LMIs may be infeasible "
             "(no Lyapunov matrix in this basis: try a richer basis or finite rate bounds)"
@@ -1400,10 +1363,10 @@ def _reconstruct(S, Xg, Yg, dXg, dYg, verts_used, level, eps, solver, options, p
     if solver == "CLARABEL":  # dense 2n+nw+nz blocks: the chordal decomposition only costs time
         options = {"chordal_decomposition_enable": False, **options}
     try:
-        dt = _solve(prob, solver, options)
+        dt = solve(prob, solver, options)
     except SolverError:
         return None, 0.0
-    if not _ok(prob):
+    if not solved(prob):
         return None, dt
     out = [r.controller(Nc) for r in recs]
     if any(o is None for o in out):
@@ -1578,7 +1541,7 @@ def lpv_synthesis(
     t_start = time.perf_counter()
     if not isinstance(sys, GriddedLPV):
         raise SynthesisError(f"lpv_synthesis expects a GriddedLPV, got {type(sys).__name__}")
-    solver = _check_solver(solver)
+    solver = check_solver(solver)
     options = _options(solver, solver_options)
     if isinstance(backoff, bool) or not (
         isinstance(backoff, (int, float)) and math.isfinite(backoff) and 0 <= backoff <= 10
@@ -1605,14 +1568,14 @@ def lpv_synthesis(
     lmis = _Projected(S, Fx, dFx, Fy, dFy, verts_s, fixed_level=False, bound=bound)
     lmis.eps.value = eps
     timings["build"] += time.perf_counter() - t0
-    timings["solve"] += _solve(lmis.problem, solver, options)
+    timings["solve"] += solve(lmis.problem, solver, options)
     status = str(lmis.problem.status)
     if lmis.problem.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
         raise InfeasibleError(
             f"LPV synthesis LMIs are infeasible ({solver}: {status}); check stabilizability of "
             "(A, B2) and detectability of (C2, A) at every grid point, the rate bounds and the basis"
         )
-    if not _ok(lmis.problem) or lmis.g.value is None:
+    if not solved(lmis.problem) or lmis.g.value is None:
         raise SolverError(
             f"{solver} returned no usable solution for the LPV synthesis LMIs (status {status})"
         )
@@ -1629,8 +1592,8 @@ def lpv_synthesis(
     lmis2.g.value = level
     timings["build"] += time.perf_counter() - t0
     try:
-        timings["solve"] += _solve(lmis2.problem, solver, options)
-        ok2 = _ok(lmis2.problem) and lmis2.t.value is not None and lmis2.t.value > 0
+        timings["solve"] += solve(lmis2.problem, solver, options)
+        ok2 = solved(lmis2.problem) and lmis2.t.value is not None and lmis2.t.value > 0
     except SolverError:
         ok2 = False
     info["stage2_status"] = str(lmis2.problem.status)
