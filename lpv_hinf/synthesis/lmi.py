@@ -61,7 +61,6 @@ from .sdp import SOLVERS
 __all__ = ["HinfLmiResult", "hinfsyn_lmi", "lmi_gamma", "BACKOFF_LADDER", "DEFAULT_BACKOFF"]
 
 
-
 @functools.lru_cache(maxsize=1)
 def _clarabel_gamma_options() -> dict[str, Any]:
     """Clarabel's faer sparse LDL on one thread, when this Clarabel build has it.
