@@ -48,7 +48,7 @@ import run  # noqa: E402  (loop_plants: the workflow's generalized plants)
 from lpv_hinf.synthesis import lmi  # noqa: E402
 from lpv_hinf.synthesis.genplant import partition  # noqa: E402
 from lpv_hinf.synthesis.hinf import minimal_plant  # noqa: E402
-from lpv_hinf.synthesis.riccati import hinfsyn_riccati, riccati_assumptions  # noqa: E402
+from lpv_hinf.synthesis.riccati import hinfsyn_riccati, riccati_violations  # noqa: E402
 from lpv_hinf.synthesis.scaling import balancing_transform, scale_plant  # noqa: E402
 from lpv_hinf.workflow.gridfile import grid_points, load_grid_file  # noqa: E402
 
@@ -113,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
                 rows.append({"case": f"{gname}{list(idx)}", "failure": why})
             for loop, gp in zip(("velocity", "position"), gps):
                 P = minimal_plant(gp.sys)
-                if riccati_assumptions(P, gp.ny, gp.nu):
+                if riccati_violations(P, gp.ny, gp.nu):
                     continue
                 ref = hinfsyn_riccati(P, gp.ny, gp.nu, rtol=1e-7).gamma
                 row = {"case": f"{gname}{list(idx)} {loop}", "order": int(P.nstates), "riccati": ref}

@@ -44,7 +44,7 @@ import run  # noqa: E402  (loop_plants: the workflow's generalized plants)
 from lpv_hinf.errors import LpvHinfError  # noqa: E402
 from lpv_hinf.synthesis.hinf import minimal_plant  # noqa: E402
 from lpv_hinf.synthesis.lmi import hinfsyn_lmi  # noqa: E402
-from lpv_hinf.synthesis.riccati import hinfsyn_riccati, riccati_assumptions  # noqa: E402
+from lpv_hinf.synthesis.riccati import hinfsyn_riccati, riccati_violations  # noqa: E402
 from lpv_hinf.workflow.gridfile import grid_points, load_grid_file  # noqa: E402
 
 warnings.filterwarnings("ignore")
@@ -104,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
                 times.append(time.perf_counter() - t0)
             row[v] = float(np.median(times))
             row[f"{v} status"] = status
-        if not riccati_assumptions(P, ny, nu):
+        if not riccati_violations(P, ny, nu):
             times = []
             for _ in range(args.repeats):
                 t0 = time.perf_counter()

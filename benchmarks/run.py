@@ -82,7 +82,7 @@ from lpv_hinf.synthesis import reduce as reduce_mod  # noqa: E402
 from lpv_hinf.synthesis.genplant import GeneralizedPlant  # noqa: E402
 from lpv_hinf.synthesis.hinf import minimal_plant, synthesize  # noqa: E402
 from lpv_hinf.synthesis.lmi import clear_problem_cache, hinfsyn_lmi, lmi_gamma  # noqa: E402
-from lpv_hinf.synthesis.riccati import hinfsyn_riccati, hinfsyn_sb10ad, riccati_assumptions  # noqa: E402
+from lpv_hinf.synthesis.riccati import hinfsyn_riccati, hinfsyn_sb10ad, riccati_violations  # noqa: E402
 from lpv_hinf.synthesis.specs import specs_from_axis  # noqa: E402
 from lpv_hinf.synthesis.weights import WeightSet, paper_zero_preserving_choices  # noqa: E402
 from lpv_hinf.tomlfile import toml_text  # noqa: E402
@@ -535,7 +535,7 @@ def methods_for(case: Case, quick: bool) -> dict[str, str]:
         elif m == "CLARABEL-gamma" and axis and quick:
             why = "skipped in --quick (the workflow row includes the same LMI optimum)"
         elif m in ("riccati", "sb10ad"):
-            bad = riccati_assumptions(case.P, case.nmeas, case.ncon)
+            bad = riccati_violations(case.P, case.nmeas, case.ncon)
             if bad:
                 why = "not applicable: " + "; ".join(bad)
         plan[m] = why

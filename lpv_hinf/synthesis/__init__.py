@@ -92,7 +92,7 @@ _MODULES: dict[str, tuple[str, ...]] = {
         "RiccatiResult",
         "hinfsyn_riccati",
         "hinfsyn_sb10ad",
-        "riccati_assumptions",
+        "riccati_violations",
     ),
     "scaling": (
         "PlantScaling",

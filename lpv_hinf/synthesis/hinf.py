@@ -36,7 +36,7 @@ from ..errors import InfeasibleError, SolverError, SynthesisError
 from .genplant import GeneralizedPlant
 from .lmi import hinfsyn_lmi, lmi_gamma
 from .pole_region import PoleRegion
-from .riccati import hinfsyn_riccati, riccati_assumptions
+from .riccati import hinfsyn_riccati, riccati_violations
 from .sdp import installed_solvers
 
 __all__ = ["SynthesisResult", "synthesize", "minimal_plant"]
@@ -155,7 +155,7 @@ def synthesize(
     t0 = time.perf_counter()
     P = minimal_plant(gp.sys)
     timings = {"minreal": time.perf_counter() - t0}
-    riccati_ok = not riccati_assumptions(P, gp.ny, gp.nu)
+    riccati_ok = not riccati_violations(P, gp.ny, gp.nu)
     use_lmi_controller = controller == "lmi" or not riccati_ok or pole_region is not None
     info: dict[str, Any] = {}
     if pole_region is not None:

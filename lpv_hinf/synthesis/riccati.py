@@ -30,7 +30,7 @@ from ..analysis.norms import hinf_norm, is_stable
 from ..errors import InfeasibleError, SynthesisError
 from .genplant import partition
 
-__all__ = ["RiccatiResult", "hinfsyn_riccati", "hinfsyn_sb10ad", "riccati_assumptions"]
+__all__ = ["RiccatiResult", "hinfsyn_riccati", "hinfsyn_sb10ad", "riccati_violations"]
 
 
 @dataclass
@@ -45,8 +45,10 @@ class RiccatiResult:
     info: dict[str, Any] = field(default_factory=dict)
 
 
-def riccati_assumptions(P: control.StateSpace, nmeas: int, ncon: int) -> list[str]:
-    """List the Riccati-method assumptions that the plant violates (empty if none)."""
+def riccati_violations(P: control.StateSpace, nmeas: int, ncon: int) -> list[str]:
+    """The Riccati-method assumptions the plant violates, one sentence each (empty: none).
+
+    SLICOT SB10FD needs ``D12`` of full column rank and ``D21`` of full row rank."""
     M = partition(control.ss(P), nmeas, ncon)
     problems = []
     if np.linalg.matrix_rank(M["D12"]) < ncon:
@@ -106,7 +108,7 @@ def hinfsyn_riccati(
         ``closed_loop_norm <= gamma``.
     """
     P = control.ss(P)
-    bad = riccati_assumptions(P, nmeas, ncon)
+    bad = riccati_violations(P, nmeas, ncon)
     if bad:
         raise SynthesisError("Riccati synthesis not applicable: " + "; ".join(bad))
     t0 = time.perf_counter()
@@ -153,7 +155,7 @@ def hinfsyn_sb10ad(
     independently computed norm of the closed loop it returns.
     """
     P = control.ss(P)
-    bad = riccati_assumptions(P, nmeas, ncon)
+    bad = riccati_violations(P, nmeas, ncon)
     if bad:
         raise SynthesisError("Riccati synthesis not applicable: " + "; ".join(bad))
     A, B, C, D = (np.asarray(m, float) for m in (P.A, P.B, P.C, P.D))
