@@ -53,6 +53,7 @@ __all__ = [
     "step_metrics",
     "load_metrics",
     "step_response",
+    "step_responses",
     "simulate",
     "response_horizon",
     "time_grid",
@@ -233,97 +234,172 @@ def time_grid(sys: control.StateSpace, t_end: float) -> np.ndarray:
     return t
 
 
-def _recursion(A: np.ndarray, b: np.ndarray, t: np.ndarray, Ts: float | None, block: int = 256) -> np.ndarray:
-    """Step-response states at ``t`` by an exact zero-order-hold recursion.
+def _compose(P1: np.ndarray, G1: np.ndarray, P2: np.ndarray, G2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The step ``x -> P2 (P1 x + G1) + G2`` (first 1, then 2) of two affine steps."""
+    return P2 @ P1, P2 @ G1 + G2
 
-    Each run of equal steps ``h`` is advanced ``block`` samples at a time:
-    ``x[k m + j] = Phi^j x[k m] + Gamma_j`` with the powers of the one-step
-    transition precomputed, so the Python loop runs ``N / block`` times.
+
+def _affine_power(Phi: np.ndarray, Gam: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """``k`` repetitions of the affine step ``x -> Phi x + Gam``, by repeated squaring."""
+    n = Phi.shape[0]
+    P, G = np.eye(n), np.zeros_like(Gam)
+    Pk, Gk = Phi, Gam
+    while k > 0:
+        if k & 1:
+            P, G = _compose(P, G, Pk, Gk)
+        k >>= 1
+        if k:
+            Pk, Gk = _compose(Pk, Gk, Pk, Gk)
+    return P, G
+
+
+def _transition(A: np.ndarray, B: np.ndarray, h: float, Ts: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """State transition ``x(t + h) = Phi x(t) + Gam`` under a constant unit input on every column of ``B``.
+
+    Continuous: the exact zero-order-hold pair from one matrix exponential;
+    discrete: ``h / Ts`` steps of the difference equation.
     """
-    n = A.shape[0]
-    x = np.zeros((n, t.size))
+    n, m = B.shape
+    if Ts is not None:
+        return _affine_power(A, B, int(round(h / Ts)))
+    M = la.expm(np.block([[A, B], [np.zeros((m, n + m))]]) * h)
+    return M[:n, :n], M[:n, n:]
+
+
+def _uniform_run(
+    Phi: np.ndarray, Gam: np.ndarray, C: np.ndarray, x0: np.ndarray, count: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Outputs ``C x_k`` (without ``D``) for ``k = 1..count`` of ``x_{k+1} = Phi x_k + Gam``, and ``x_count``.
+
+    With ``q`` blocks of ``r`` steps, ``x_{q r + j} = Phi^j x_{q r} + S_j``
+    (``S_j = Gam + Phi Gam + ... + Phi^{j-1} Gam``): the ``r`` products
+    ``C Phi^j`` and ``C S_j`` and the ``q`` block starts are computed by
+    recursion, and every output by one matrix product, so the Python loops run
+    about ``2 sqrt(count)`` times and no state trajectory is stored.
+    """
+    n, m = Gam.shape
+    p = C.shape[0]
+    r = max(1, int(2 ** math.ceil(math.log2(math.sqrt(count)))))
+    q = -(-count // r)  # ceil
+    CP = np.empty((r, p, n))
+    CS = np.empty((r, p, m))
+    CP[0], CS[0] = C, 0.0
+    for j in range(1, r):  # C Phi^j and C S_j
+        CS[j] = CS[j - 1] + CP[j - 1] @ Gam
+        CP[j] = CP[j - 1] @ Phi
+    Pr, Gr = _affine_power(Phi, Gam, r)
+    X = np.empty((q + 1, n, m))  # block starts x_0, x_r, x_2r, ...
+    X[0] = x0
+    for k in range(q):
+        X[k + 1] = Pr @ X[k] + Gr
+    # y_{k r + j} = C Phi^j x_{k r} + C S_j for j = 0..r-1, k = 0..q
+    Y = np.tensordot(CP, X, axes=([2], [1]))  # (r, p, q + 1, m)
+    Y = Y.transpose(2, 0, 1, 3) + CS[None]  # (q + 1, r, p, m)
+    Y = Y.reshape((q + 1) * r, p, m)[1 : count + 1]
+    kq, j = divmod(count, r)  # the state after the last step, for a following run
+    Pj, Gj = _affine_power(Phi, Gam, j)
+    xend = Pj @ X[kq] + Gj
+    return Y, xend
+
+
+def _runs(t: np.ndarray, Ts: float | None) -> list[tuple[int, int, float]]:
+    """Runs of equal steps of ``t``: ``(first index, number of steps, step)``."""
     steps = np.diff(t)
+    runs = []
     i = 0
     while i < steps.size:
         h = steps[i]
-        j = i
-        while j < steps.size and abs(steps[j] - h) <= 1e-9 * h:
-            j += 1
         if Ts is not None:
-            m = int(round(h / Ts))
-            Phi = np.linalg.matrix_power(A, m)
-            Gam = np.zeros(n)
-            p = b.copy()
-            for _ in range(m):
-                Gam += p
-                p = A @ p
+            same = np.abs(steps[i:] - h) <= 0.25 * Ts
         else:
-            M = la.expm(np.block([[A, b[:, None]], [np.zeros((1, n + 1))]]) * h)
-            Phi, Gam = M[:n, :n], M[:n, n]
-        nb = min(block, j - i)
-        P = np.empty((nb, n, n))
-        G = np.empty((nb, n))
-        P[0], G[0] = Phi, Gam
-        for q in range(1, nb):
-            P[q] = Phi @ P[q - 1]
-            G[q] = Phi @ G[q - 1] + Gam
-        k = i
-        xk = x[:, i].copy()
-        while k < j:
-            c = min(nb, j - k)
-            xs = P[:c] @ xk + G[:c]
-            x[:, k + 1 : k + 1 + c] = xs.T
-            xk = xs[-1]
-            k += c
+            same = np.abs(steps[i:] - h) <= 1e-9 * abs(h)
+        j = i + (int(np.argmin(same)) if not np.all(same) else same.size)
+        runs.append((i, j - i, float(h)))
         i = j
-    return x
+    return runs
+
+
+_MODAL_RUNS = 32  # grids with more runs of equal steps than this use the eigendecomposition
+
+
+def step_responses(sys: control.StateSpace, inputs: list[int], t: np.ndarray) -> np.ndarray:
+    """Unit-step responses of every output to each input of ``inputs`` at the instants ``t``.
+
+    Exact at every instant up to rounding, from zero state at ``t = 0`` (for a
+    discrete system the instants must be multiples of its sample time).  On a
+    grid made of a few runs of equal steps (:func:`time_grid`,
+    :func:`simulate`) the state is advanced by the exact zero-order-hold
+    transition of each run (block-wise, :func:`_uniform_run`), whatever the
+    conditioning of ``A``.  On other grids with well-conditioned eigenvectors:
+    ``x(t) = V diag((e^{lambda t} - 1)/lambda) V^-1 b`` (discrete:
+    ``(1 - lambda^k)/(1 - lambda)``).
+
+    Returns
+    -------
+    y : ndarray (len(inputs), n_outputs, len(t))
+    """
+    A, B, C, D = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
+    t = np.asarray(t, float)
+    Bu, Du = B[:, inputs], D[:, inputs]
+    n, m, p = A.shape[0], len(inputs), C.shape[0]
+    if n == 0:
+        return np.repeat(Du.T[:, :, None], t.size, axis=2)
+    discrete = sys.isdtime(strict=True)
+    Ts = float(sys.dt) if discrete else None
+    runs = _runs(t, Ts)
+    if len(runs) > _MODAL_RUNS:
+        y = _modal_steps(A, Bu, C, t, Ts)
+        if y is not None:
+            return y + Du.T[:, :, None]
+    y = np.empty((t.size, p, m))
+    x = np.zeros((n, m))
+    if t[0] != 0.0:
+        x = _transition(A, Bu, float(t[0]), Ts)[1]
+    y[0] = C @ x
+    for i, count, h in runs:
+        Phi, Gam = _transition(A, Bu, h, Ts)
+        y[i + 1 : i + 1 + count], x = _uniform_run(Phi, Gam, C, x, count)
+    return y.transpose(2, 1, 0) + Du.T[:, :, None]
+
+
+def _modal_steps(
+    A: np.ndarray, Bu: np.ndarray, C: np.ndarray, t: np.ndarray, Ts: float | None
+) -> np.ndarray | None:
+    """Step responses (without ``D``) from the eigendecomposition; None when it is ill conditioned."""
+    lam, V = np.linalg.eig(A)
+    if np.linalg.cond(V) > _EIG_COND_LIMIT:
+        return None
+    vb = np.linalg.solve(V, Bu.astype(complex))  # (n, m)
+    with np.errstate(all="ignore"):
+        if Ts is not None:
+            k = np.rint(t / Ts)
+            one = np.abs(1.0 - lam) < 1e-14
+            g = np.where(
+                one[:, None],
+                k[None, :],
+                (1.0 - lam[:, None] ** k[None, :]) / np.where(one, 1.0, 1.0 - lam)[:, None],
+            )
+        else:
+            small = np.abs(lam) < 1e-14
+            g = np.where(
+                small[:, None],
+                t[None, :],
+                np.expm1(lam[:, None] * t[None, :]) / np.where(small, 1.0, lam)[:, None],
+            )
+    cv = C @ V  # (p, n)
+    return np.stack([(cv @ (vb[:, j][:, None] * g)).real for j in range(Bu.shape[1])])
 
 
 def step_response(sys: control.StateSpace, u_index: int, t: np.ndarray) -> np.ndarray:
     """Unit-step response of every output to input ``u_index`` at the instants ``t``.
 
-    Exact at every instant (for a discrete system the instants must be
-    multiples of its sample time): ``x(t) = V diag((e^{lambda t} - 1)/lambda) V^-1 b``
-    (discrete: ``(1 - lambda^k)/(1 - lambda)``) when the eigenvectors of ``A`` are
-    well conditioned, else a zero-order-hold recursion on each run of equal
-    steps.
+    See :func:`step_responses` (several inputs at once) for the method.
 
     Returns
     -------
     y : ndarray (n_outputs, len(t))
     """
-    A, B, C, D = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
-    t = np.asarray(t, float)
-    b = B[:, u_index]
-    d = D[:, u_index]
-    n = A.shape[0]
-    if n == 0:
-        return np.repeat(d[:, None], t.size, axis=1)
-    discrete = sys.isdtime(strict=True)
-    Ts = float(sys.dt) if discrete else 0.0
-    lam, V = np.linalg.eig(A)
-    if np.linalg.cond(V) <= _EIG_COND_LIMIT:
-        vb = np.linalg.solve(V, b.astype(complex))
-        with np.errstate(all="ignore"):
-            if discrete:
-                k = np.rint(t / Ts)
-                one = np.abs(1.0 - lam) < 1e-14
-                g = np.where(
-                    one[:, None],
-                    k[None, :],
-                    (1.0 - lam[:, None] ** k[None, :]) / np.where(one, 1.0, 1.0 - lam)[:, None],
-                )
-            else:
-                small = np.abs(lam) < 1e-14
-                g = np.where(
-                    small[:, None],
-                    t[None, :],
-                    np.expm1(lam[:, None] * t[None, :]) / np.where(small, 1.0, lam)[:, None],
-                )
-        x = (V @ (vb[:, None] * g)).real
-    else:
-        x = _recursion(A, b, t, Ts if discrete else None)
-    return C @ x + d[:, None]
+    return step_responses(sys, [u_index], t)[0]
 
 
 def simulate(

@@ -7,8 +7,9 @@ independent ways and the two are reconciled:
 * SLICOT AB13DD (through Slycot), the two-step Bruinsma-Steinbuch iteration;
 * :func:`peak_gain_sweep`: the largest singular value on a dense logarithmic
   frequency grid, with extra points packed around every lightly damped pole
-  (``omega_n (1 +- k zeta)``) and each local maximum refined by a bounded
-  scalar search.
+  (``omega_n (1 +- k zeta)``) and the largest local maxima refined by a
+  batched zoom; the responses come from one decomposition of ``A``
+  (:class:`lpv_hinf.frequency.ResponseEvaluator`), not from AB13DD's code.
 
 A sweep value is attained at a frequency, so it is a true lower bound of the
 norm; when AB13DD returns less than the sweep (seen on ``S = 1/(1 + L)`` of a
@@ -21,15 +22,16 @@ peak.  Neither route alone is trusted.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import control
 import numpy as np
 import scipy.linalg as la
 import slycot
-from scipy.optimize import minimize_scalar
 
 from ..errors import LpvHinfError
+from ..frequency import ResponseEvaluator
 
 __all__ = [
     "NormEstimate",
@@ -42,7 +44,6 @@ __all__ = [
     "spectral_abscissa",
 ]
 
-_EIG_COND_LIMIT = 1e8
 _AGREE_RTOL = 1e-6  # AB13DD and the sweep agree when within this relative gap
 
 
@@ -117,31 +118,52 @@ def hinf_norm_ab13dd(sys: control.StateSpace, *, tol: float = 1e-10) -> tuple[fl
     return float(gpeak), float(fpeak)
 
 
+def _sigma_max(G: np.ndarray) -> np.ndarray:
+    """Largest singular value of each matrix of the stack ``G`` (shape ``(w, p, m)``)."""
+    if G.shape[1] == 1 or G.shape[2] == 1:
+        return np.sqrt(np.sum(G.real**2 + G.imag**2, axis=(1, 2)))
+    return np.linalg.svd(G, compute_uv=False)[:, 0]
+
+
 def _sigma_max_at(A, B, C, D, x: np.ndarray) -> np.ndarray:
     """Largest singular value of ``C (x I - A)^-1 B + D`` for every complex ``x``."""
-    n = A.shape[0]
-    x = np.asarray(x, complex).reshape(-1)
-    if n == 0:
-        G = np.broadcast_to(D.astype(complex), (x.size,) + D.shape)
-    else:
-        lam, V = np.linalg.eig(A)
-        if np.linalg.cond(V) <= _EIG_COND_LIMIT:
-            cv = C @ V
-            vb = np.linalg.solve(V, B)
-            G = np.einsum("pi,wi,im->wpm", cv, 1.0 / (x[:, None] - lam[None, :]), vb) + D
-        else:  # defective or nearly so: batched solves, block by block
-            G = np.empty((x.size,) + D.shape, complex)
-            eye = np.eye(n)
-            for k in range(0, x.size, 512):
-                xs = x[k : k + 512]
-                M = xs[:, None, None] * eye[None] - A[None]
-                G[k : k + 512] = C @ np.linalg.solve(
-                    M, np.broadcast_to(B.astype(complex), (xs.size,) + B.shape)
-                )
-                G[k : k + 512] += D
-    if G.shape[1] == 1 or G.shape[2] == 1:
-        return np.sqrt(np.sum(np.abs(G) ** 2, axis=(1, 2)))
-    return np.linalg.svd(G, compute_uv=False)[:, 0]
+    return _sigma_max(ResponseEvaluator(A, B, C, D)(x))
+
+
+_REFINE_POINTS = 65  # samples per bracket and zoom step (the bracket shrinks 32-fold per step)
+_REFINE_XTOL = 1e-12  # relative width of a bracket at which the zoom stops
+
+
+def _refine_peaks(
+    sigma: Callable[[np.ndarray], np.ndarray], lo: np.ndarray, hi: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Largest sampled value of ``sigma`` in each bracket ``[lo_k, hi_k]``, zooming in on it.
+
+    Every step samples each bracket at :data:`_REFINE_POINTS` equally spaced
+    frequencies (all brackets in one batch) and keeps the two intervals around
+    the best sample; it stops when every bracket is narrower than
+    :data:`_REFINE_XTOL` times its upper end.  The values returned are attained
+    (sampled), so each is a lower bound of the peak in its bracket.
+    """
+    lo, hi = np.array(lo, float), np.array(hi, float)
+    best_v = np.full(lo.size, -np.inf)
+    best_w = 0.5 * (lo + hi)
+    frac = np.linspace(0.0, 1.0, _REFINE_POINTS)
+    for _ in range(40):  # 32^8 > 1e12: the loop ends after about 8 steps
+        om = lo[:, None] + (hi - lo)[:, None] * frac[None, :]
+        with np.errstate(all="ignore"):
+            g = sigma(om.reshape(-1)).reshape(om.shape)
+        g = np.where(np.isfinite(g), g, -np.inf)
+        j = np.argmax(g, axis=1)
+        k = np.arange(lo.size)
+        better = g[k, j] > best_v
+        best_v = np.where(better, g[k, j], best_v)
+        best_w = np.where(better, om[k, j], best_w)
+        step = (hi - lo) / (_REFINE_POINTS - 1)
+        lo, hi = np.maximum(lo, om[k, j] - step), np.minimum(hi, om[k, j] + step)
+        if np.all(hi - lo <= _REFINE_XTOL * np.abs(hi)):
+            break
+    return best_v, best_w
 
 
 def peak_gain_sweep(
@@ -154,8 +176,14 @@ def peak_gain_sweep(
     (discrete), with 41 extra points in ``omega_n (1 +- 6 zeta)`` around every
     pole of damping ``zeta < 0.5`` (a resonance of width ``2 zeta omega_n``
     cannot fall between grid points).  The eight largest local maxima are then
-    refined by a bounded scalar search between their neighbours.  The value is
-    attained at the returned frequency, so it never exceeds the true norm.
+    refined, all together, by a zoom between their neighbours
+    (:func:`_refine_peaks`) to a relative frequency width of 1e-12.  The value
+    is attained at the returned frequency, so it never exceeds the true norm.
+
+    The responses come from one decomposition of ``A``
+    (:class:`lpv_hinf.frequency.ResponseEvaluator`: eigenvectors, or the
+    Schur form when they are ill conditioned), shared by the grid and the
+    refinement.
 
     Parameters
     ----------
@@ -174,7 +202,8 @@ def peak_gain_sweep(
     dt = float(sys.dt) if discrete else 0.0
     nyq = math.pi / dt if discrete else math.inf
     top = min(nyq, max_frequency) if max_frequency is not None else nyq
-    poles = np.linalg.eigvals(A) if A.size else np.zeros(0, complex)
+    ev = ResponseEvaluator(A, B, C, D)
+    poles = ev.poles
     if discrete and poles.size:
         nz = np.abs(poles) > 0
         poles = np.log(poles[nz]) / dt
@@ -195,25 +224,21 @@ def peak_gain_sweep(
     w = np.unique(w[(w > 0) & (w <= hi)])
     w = np.concatenate([[0.0], w])
 
-    def x_of(om: np.ndarray) -> np.ndarray:
-        return np.exp(1j * om * dt) if discrete else 1j * om
+    def sigma(om: np.ndarray) -> np.ndarray:
+        return _sigma_max(ev(np.exp(1j * om * dt) if discrete else 1j * om))
 
     with np.errstate(all="ignore"):
-        g = _sigma_max_at(A, B, C, D, x_of(w))
+        g = sigma(w)
     g = np.where(np.isfinite(g), g, 0.0)
     best = int(np.argmax(g))
     peak, wpk = float(g[best]), float(w[best])
     inner = np.nonzero((g[1:-1] >= g[:-2]) & (g[1:-1] >= g[2:]))[0] + 1
     cand = inner[np.argsort(g[inner])[::-1][:8]]
-    for i in cand:
-        a, b = float(w[i - 1]), float(w[i + 1])
-
-        def f(om: float) -> float:
-            return -float(_sigma_max_at(A, B, C, D, x_of(np.array([om])))[0])
-
-        r = minimize_scalar(f, bounds=(a, b), method="bounded", options={"xatol": 1e-12 * b})
-        if -r.fun > peak:
-            peak, wpk = float(-r.fun), float(r.x)
+    if cand.size:
+        vals, freqs = _refine_peaks(sigma, w[cand - 1], w[cand + 1])
+        k = int(np.argmax(vals))
+        if vals[k] > peak:
+            peak, wpk = float(vals[k]), float(freqs[k])
     if not discrete and max_frequency is None and D.size:
         dinf = float(np.linalg.norm(D, 2))
         if dinf > peak:
