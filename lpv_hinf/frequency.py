@@ -14,7 +14,11 @@ computed once (:class:`ResponseEvaluator`):
   for all frequencies together, a backward-stable solve of the same quality as
   an LU factorization per frequency.
 
-Both agree with python-control to rounding (tests/test_frequency.py).
+Both agree with python-control to rounding on well-conditioned systems
+(tests/test_frequency.py).  Neither is trusted where digits matter on an
+ill-conditioned loop: :meth:`ResponseEvaluator.exact` solves with the original
+matrices (one LU per point), and the peak-gain sweep and the margins use it for
+the values they report (the fast path only locates the peaks and crossings).
 """
 
 from __future__ import annotations
@@ -48,6 +52,7 @@ class ResponseEvaluator:
     def __init__(self, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray) -> None:
         A, B, C, D = (np.asarray(M, float) for M in (A, B, C, D))
         self.n = A.shape[0]
+        self._A, self._B, self._C = A, B.astype(complex), C
         self.D = D.astype(complex)
         self.shape = D.shape
         if self.n == 0:
@@ -66,6 +71,26 @@ class ResponseEvaluator:
             self._T = T
             self._zb = Z.conj().T @ B
             self._cz = C @ Z
+
+    def exact(self, x: np.ndarray) -> np.ndarray:
+        """Responses by one LU solve of ``(x I - A) v = B`` per point (the original matrices).
+
+        Slower than :meth:`__call__` (``n^3`` per point), but its errors are
+        those of the data: an orthogonal or modal transformation of a closed
+        loop with clustered, nearly cancelling poles (a discrete loop near
+        ``z = 1``) can lose five digits that this solve keeps.
+        """
+        x = np.asarray(x, complex).reshape(-1)
+        if self.n == 0:
+            return np.broadcast_to(self.D, (x.size,) + self.shape).copy()
+        out = np.empty((x.size,) + self.shape, complex)
+        eye = np.eye(self.n)
+        for k in range(0, x.size, _BLOCK // 4):
+            xs = x[k : k + _BLOCK // 4]
+            M = xs[:, None, None] * eye[None] - self._A[None]
+            v = np.linalg.solve(M, np.broadcast_to(self._B, (xs.size,) + self._B.shape))
+            out[k : k + xs.size] = self._C @ v + self.D
+        return out
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """Responses at the complex points ``x`` (flattened): shape ``(x.size, p, m)``."""

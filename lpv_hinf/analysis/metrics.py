@@ -40,7 +40,7 @@ import control
 import numpy as np
 import scipy.linalg as la
 
-from ..frequency import freqresp
+from ..frequency import ResponseEvaluator
 from ..model.axis import AxisParameters
 from .loops import ClosedLoop, position_loop, timebase, velocity_loop
 from .norms import hinf_norm, is_stable
@@ -480,9 +480,19 @@ def classical_margins(L: control.StateSpace, *, n_freq: int = 4000) -> tuple[flo
     lo = max(1e-4, 1e-2 * float(np.min(poles[poles > 1e-9], initial=1.0)))
     hi = math.pi / float(L.dt) * 0.999 if L.isdtime(strict=True) else 1e3 * float(np.max(poles, initial=1.0))
     w = np.logspace(math.log10(lo), math.log10(hi), n_freq)
-    h = freqresp(L, w).reshape(-1)
+    x = np.exp(1j * w * float(L.dt)) if L.isdtime(strict=True) else 1j * w
+    ev = ResponseEvaluator(L.A, L.B, L.C, L.D)
+    h = ev(x)[:, 0, 0]
+    # the fast path locates the crossings; the points around them are recomputed by LU
     mag = np.abs(h)
     ph = np.degrees(np.unwrap(np.angle(h)))
+    shifted = (ph + 180.0) / 360.0
+    near = np.union1d(np.nonzero(np.diff(np.sign(mag - 1.0)))[0], np.nonzero(np.diff(np.floor(shifted)))[0])
+    near = np.unique(np.clip(np.concatenate([near - 1, near, near + 1, near + 2]), 0, w.size - 1))
+    if near.size:
+        h[near] = ev.exact(x[near])[:, 0, 0]
+        mag = np.abs(h)
+        ph = np.degrees(np.unwrap(np.angle(h)))
     pms = []
     for i in np.nonzero(np.diff(np.sign(mag - 1.0)))[0]:
         f = (1.0 - mag[i]) / (mag[i + 1] - mag[i])

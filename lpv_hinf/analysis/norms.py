@@ -130,8 +130,11 @@ def _sigma_max_at(A, B, C, D, x: np.ndarray) -> np.ndarray:
     return _sigma_max(ResponseEvaluator(A, B, C, D)(x))
 
 
-_REFINE_POINTS = 65  # samples per bracket and zoom step (the bracket shrinks 32-fold per step)
+_REFINE_POINTS = 9  # samples per bracket and zoom step (the bracket shrinks 4-fold per step)
 _REFINE_XTOL = 1e-12  # relative width of a bracket at which the zoom stops
+_REFINE_VTOL = 1e-12  # ... or relative spread of its samples (the peak cannot be higher by more)
+_REFINE_WITHIN = 0.9  # local maxima refined: those at least this fraction of the largest one
+_FAST_RTOL = 1e-3  # the fast grid values are trusted to locate peaks when within this of the LU values
 
 
 def _refine_peaks(
@@ -141,27 +144,37 @@ def _refine_peaks(
 
     Every step samples each bracket at :data:`_REFINE_POINTS` equally spaced
     frequencies (all brackets in one batch) and keeps the two intervals around
-    the best sample; it stops when every bracket is narrower than
-    :data:`_REFINE_XTOL` times its upper end.  The values returned are attained
-    (sampled), so each is a lower bound of the peak in its bracket.
+    the best sample.  A bracket is done when it is narrower than
+    :data:`_REFINE_XTOL` times its upper end, or when its samples differ by
+    less than :data:`_REFINE_VTOL` of their largest (near a smooth maximum the
+    peak exceeds the best sample by less than that spread).  The values
+    returned are attained (sampled), so each is a lower bound of the peak in
+    its bracket.
     """
     lo, hi = np.array(lo, float), np.array(hi, float)
     best_v = np.full(lo.size, -np.inf)
     best_w = 0.5 * (lo + hi)
     frac = np.linspace(0.0, 1.0, _REFINE_POINTS)
-    for _ in range(40):  # 32^8 > 1e12: the loop ends after about 8 steps
-        om = lo[:, None] + (hi - lo)[:, None] * frac[None, :]
+    live = np.ones(lo.size, bool)
+    for _ in range(60):  # 4^20 > 1e12: the loop ends after at most about 20 steps
+        idx = np.nonzero(live)[0]
+        om = lo[idx, None] + (hi - lo)[idx, None] * frac[None, :]
         with np.errstate(all="ignore"):
             g = sigma(om.reshape(-1)).reshape(om.shape)
         g = np.where(np.isfinite(g), g, -np.inf)
         j = np.argmax(g, axis=1)
-        k = np.arange(lo.size)
-        better = g[k, j] > best_v
-        best_v = np.where(better, g[k, j], best_v)
-        best_w = np.where(better, om[k, j], best_w)
-        step = (hi - lo) / (_REFINE_POINTS - 1)
-        lo, hi = np.maximum(lo, om[k, j] - step), np.minimum(hi, om[k, j] + step)
-        if np.all(hi - lo <= _REFINE_XTOL * np.abs(hi)):
+        k = np.arange(idx.size)
+        gj = g[k, j]
+        better = gj > best_v[idx]
+        best_v[idx] = np.where(better, gj, best_v[idx])
+        best_w[idx] = np.where(better, om[k, j], best_w[idx])
+        step = (hi[idx] - lo[idx]) / (_REFINE_POINTS - 1)
+        lo[idx] = np.maximum(lo[idx], om[k, j] - step)
+        hi[idx] = np.minimum(hi[idx], om[k, j] + step)
+        flat = gj - np.min(g, axis=1) <= _REFINE_VTOL * np.abs(gj)
+        narrow = hi[idx] - lo[idx] <= _REFINE_XTOL * np.abs(hi[idx])
+        live[idx[flat | narrow]] = False
+        if not np.any(live):
             break
     return best_v, best_w
 
@@ -175,15 +188,20 @@ def peak_gain_sweep(
     to a hundred times the fastest (continuous) or to the Nyquist frequency
     (discrete), with 41 extra points in ``omega_n (1 +- 6 zeta)`` around every
     pole of damping ``zeta < 0.5`` (a resonance of width ``2 zeta omega_n``
-    cannot fall between grid points).  The eight largest local maxima are then
-    refined, all together, by a zoom between their neighbours
-    (:func:`_refine_peaks`) to a relative frequency width of 1e-12.  The value
-    is attained at the returned frequency, so it never exceeds the true norm.
+    cannot fall between grid points).  Of the eight largest local maxima,
+    those within 10 % of the largest (a grid point is within about 1 % of
+    its resonance peak) are then refined, all together, by a zoom between
+    their neighbours (:func:`_refine_peaks`) until the samples of a bracket
+    agree to 1e-12 (or it is 1e-12 wide).  The value is attained at the returned frequency, so it never
+    exceeds the true norm.
 
-    The responses come from one decomposition of ``A``
-    (:class:`lpv_hinf.frequency.ResponseEvaluator`: eigenvectors, or the
-    Schur form when they are ill conditioned), shared by the grid and the
-    refinement.
+    The grid is evaluated by the fast path of
+    :class:`lpv_hinf.frequency.ResponseEvaluator` (eigenvectors, or the Schur
+    form when they are ill conditioned), which only locates the peaks: every
+    value that can be returned is computed by
+    :meth:`~lpv_hinf.frequency.ResponseEvaluator.exact` (one LU solve with the
+    original matrices per frequency), and when the two disagree by more than
+    0.1 % at a located peak the whole grid is recomputed by LU.
 
     Parameters
     ----------
@@ -224,18 +242,36 @@ def peak_gain_sweep(
     w = np.unique(w[(w > 0) & (w <= hi)])
     w = np.concatenate([[0.0], w])
 
-    def sigma(om: np.ndarray) -> np.ndarray:
-        return _sigma_max(ev(np.exp(1j * om * dt) if discrete else 1j * om))
+    def x_of(om: np.ndarray) -> np.ndarray:
+        return np.exp(1j * om * dt) if discrete else 1j * om
+
+    def sigma_exact(om: np.ndarray) -> np.ndarray:
+        return _sigma_max(ev.exact(x_of(om)))
 
     with np.errstate(all="ignore"):
-        g = sigma(w)
+        g = _sigma_max(ev(x_of(w)))
     g = np.where(np.isfinite(g), g, 0.0)
-    best = int(np.argmax(g))
-    peak, wpk = float(g[best]), float(w[best])
     inner = np.nonzero((g[1:-1] >= g[:-2]) & (g[1:-1] >= g[2:]))[0] + 1
     cand = inner[np.argsort(g[inner])[::-1][:8]]
+    top = np.unique(np.append(cand, int(np.argmax(g))))
+    with np.errstate(all="ignore"):
+        ge = sigma_exact(w[top])
+    ge = np.where(np.isfinite(ge), ge, 0.0)
+    if np.any(np.abs(ge - g[top]) > _FAST_RTOL * np.maximum(ge, 1e-300)):
+        # the fast path is off by more than it may be to locate peaks: the whole grid by LU
+        with np.errstate(all="ignore"):
+            g = sigma_exact(w)
+        g = np.where(np.isfinite(g), g, 0.0)
+        inner = np.nonzero((g[1:-1] >= g[:-2]) & (g[1:-1] >= g[2:]))[0] + 1
+        cand = inner[np.argsort(g[inner])[::-1][:8]]
+        top = np.unique(np.append(cand, int(np.argmax(g))))
+        ge = g[top]
+    best = int(np.argmax(ge))
+    peak, wpk = float(ge[best]), float(w[top[best]])
+    gc = ge[np.searchsorted(top, cand)]
+    cand = cand[gc >= _REFINE_WITHIN * peak]
     if cand.size:
-        vals, freqs = _refine_peaks(sigma, w[cand - 1], w[cand + 1])
+        vals, freqs = _refine_peaks(sigma_exact, w[cand - 1], w[cand + 1])
         k = int(np.argmax(vals))
         if vals[k] > peak:
             peak, wpk = float(vals[k]), float(freqs[k])
