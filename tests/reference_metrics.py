@@ -5,8 +5,9 @@ norms and frequency with these functions.  They are the previous implementation
 with its numerics unchanged: step responses from the eigendecomposition of the
 closed loop or a per-run recursion, the peak-gain sweep with a fresh
 ``numpy.linalg.solve`` / ``eig`` per evaluated frequency and one scipy bounded
-scalar search per local maximum, frequency responses by python-control
-(SLICOT TB05AD, one call per frequency).  Only the post-processing that did not
+scalar search per local maximum.  One exception: the margins' frequency
+response is one ``scipy.linalg.solve`` per frequency (:func:`ref_freqresp` says
+why).  Only the post-processing that did not
 change (``step_metrics``, ``_band_time``, ``zeta_min``, ``hinf_norm_ab13dd``...) is
 imported from the package.
 """
@@ -14,6 +15,7 @@ imported from the package.
 from __future__ import annotations
 
 import math
+import warnings
 
 import control
 import numpy as np
@@ -252,10 +254,20 @@ def ref_hinf_norm(sys: control.StateSpace, *, max_frequency: float | None = None
 
 
 def ref_freqresp(sys: control.LTI, w: np.ndarray) -> np.ndarray:
-    """SISO frequency response by python-control (SLICOT TB05AD, one call per frequency)."""
+    """SISO frequency response by one ``scipy.linalg.solve`` with the original matrices per frequency.
+
+    Not python-control's ``sys(x)`` (SLICOT TB05AD, a Hessenberg reduction): on the
+    discrete paper position loop it is off by 5e-5 at the gain crossover, against
+    3e-9 for this solve (both compared with a 40-digit mpmath solve).  The previous
+    ``freqresp`` used the eigendecomposition there and was off by 4e-4.
+    """
     s = control.ss(sys)
+    A, B, C, D = (np.asarray(m, float) for m in (s.A, s.B, s.C, s.D))
     x = np.exp(1j * w * float(s.dt)) if s.isdtime(strict=True) else 1j * w
-    return np.asarray(s(x)).reshape(-1)
+    eye = np.eye(A.shape[0])
+    with warnings.catch_warnings():  # near a pole on the unit circle (an integrator at w -> 0)
+        warnings.simplefilter("ignore", la.LinAlgWarning)
+        return np.array([(C @ la.solve(xk * eye - A, B) + D)[0, 0] for xk in x])
 
 
 def ref_sens(L: control.StateSpace) -> tuple[control.StateSpace, control.StateSpace]:

@@ -266,6 +266,9 @@ def _transition(A: np.ndarray, B: np.ndarray, h: float, Ts: float | None) -> tup
     return M[:n, :n], M[:n, n:]
 
 
+_BLOCK_STEPS = 16  # longest block of the block-wise recursion (see _uniform_run)
+
+
 def _uniform_run(
     Phi: np.ndarray, Gam: np.ndarray, C: np.ndarray, x0: np.ndarray, count: int
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -274,12 +277,15 @@ def _uniform_run(
     With ``q`` blocks of ``r`` steps, ``x_{q r + j} = Phi^j x_{q r} + S_j``
     (``S_j = Gam + Phi Gam + ... + Phi^{j-1} Gam``): the ``r`` products
     ``C Phi^j`` and ``C S_j`` and the ``q`` block starts are computed by
-    recursion, and every output by one matrix product, so the Python loops run
-    about ``2 sqrt(count)`` times and no state trajectory is stored.
+    recursion, and every output by one matrix product; no state trajectory is
+    stored.  ``r`` is at most :data:`_BLOCK_STEPS`: on the discrete paper
+    position loop (eigenvector condition 2e12) the rounding of ``C Phi^j``
+    grows with ``j`` (relative error 6e-8 with blocks of 16 steps, 7e-6 with
+    256, against a sample-by-sample recursion).
     """
     n, m = Gam.shape
     p = C.shape[0]
-    r = max(1, int(2 ** math.ceil(math.log2(math.sqrt(count)))))
+    r = min(_BLOCK_STEPS, max(1, int(2 ** math.ceil(math.log2(math.sqrt(count))))))
     q = -(-count // r)  # ceil
     CP = np.empty((r, p, n))
     CS = np.empty((r, p, m))

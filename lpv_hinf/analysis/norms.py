@@ -134,7 +134,8 @@ _REFINE_POINTS = 9  # samples per bracket and zoom step (the bracket shrinks 4-f
 _REFINE_XTOL = 1e-12  # relative width of a bracket at which the zoom stops
 _REFINE_VTOL = 1e-12  # ... or relative spread of its samples (the peak cannot be higher by more)
 _REFINE_WITHIN = 0.9  # local maxima refined: those at least this fraction of the largest one
-_FAST_RTOL = 1e-3  # the fast grid values are trusted to locate peaks when within this of the LU values
+_FAST_RTOL = 1e-3  # the fast grid is trusted to locate peaks when within this (times the peak) of LU
+_PROBE_EVERY = 32  # ... checked at the located peaks and at every this many grid points
 
 
 def _refine_peaks(
@@ -200,8 +201,9 @@ def peak_gain_sweep(
     form when they are ill conditioned), which only locates the peaks: every
     value that can be returned is computed by
     :meth:`~lpv_hinf.frequency.ResponseEvaluator.exact` (one LU solve with the
-    original matrices per frequency), and when the two disagree by more than
-    0.1 % at a located peak the whole grid is recomputed by LU.
+    original matrices per frequency).  The fast values are checked by LU at
+    the located peaks and at every 32nd grid point; when they differ there by
+    more than 0.1 % of the peak, the whole grid is recomputed by LU.
 
     Parameters
     ----------
@@ -254,10 +256,12 @@ def peak_gain_sweep(
     inner = np.nonzero((g[1:-1] >= g[:-2]) & (g[1:-1] >= g[2:]))[0] + 1
     cand = inner[np.argsort(g[inner])[::-1][:8]]
     top = np.unique(np.append(cand, int(np.argmax(g))))
+    probe = np.unique(np.concatenate([top, np.arange(0, w.size, _PROBE_EVERY)]))
     with np.errstate(all="ignore"):
-        ge = sigma_exact(w[top])
-    ge = np.where(np.isfinite(ge), ge, 0.0)
-    if np.any(np.abs(ge - g[top]) > _FAST_RTOL * np.maximum(ge, 1e-300)):
+        gp = sigma_exact(w[probe])
+    gp = np.where(np.isfinite(gp), gp, 0.0)
+    ge = gp[np.searchsorted(probe, top)]
+    if np.any(np.abs(gp - g[probe]) > _FAST_RTOL * max(float(np.max(gp)), 1e-300)):
         # the fast path is off by more than it may be to locate peaks: the whole grid by LU
         with np.errstate(all="ignore"):
             g = sigma_exact(w)
