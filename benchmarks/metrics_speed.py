@@ -3,22 +3,25 @@
 
 Usage::
 
-    python benchmarks/metrics_speed.py [--before REF] [--repeats N] [--rounds K] [--out DIR]
+    python benchmarks/metrics_speed.py [--before REF] [--repeats N] [--out DIR]
+    python benchmarks/metrics_speed.py --save-loops tests/data/paper_point_loops.json
 
 The loops are those that ``family.design_point`` evaluates at the centre (4, 3) of
 ``grids/paper_axis.toml`` (velocity and position, continuous and discrete), captured
-once with this checkout and stored as plain arrays.  ``REF`` (default: the commit
-before the speed-up) is exported with ``git archive`` to a temporary directory; one
-worker process per implementation then imports its own ``lpv_hinf`` and times
+once with this checkout.  ``REF`` (default: the commit before the speed-up) is
+exported with ``git archive`` and imported in the same process under the name
+``lpv_hinf_before`` (the package's own imports are relative).  Each repeat then times,
+alternating the two implementations call by call so that a shared machine slows both
+alike,
 
-* ``loop_metrics`` on the four captured loops (one call each; median of ``N``),
-* one ``family.design_point`` of the grid centre (median of ``N``; the synthesis is
-  the same code in both, so the difference is the metrics),
+* ``loop_metrics`` on the four captured loops (one call each),
+* one ``family.design_point`` of the grid centre (the synthesis is the same code in
+  both, so the difference is the metrics),
 
-and the workers alternate (before, after, before, ... ``K`` rounds) so that a shared
-machine slows both alike.  Read the ratios, not the absolute times.  The metrics of
-both implementations are compared field by field (largest relative difference).
-Writes ``DIR/metrics_speed.json`` (default ``benchmarks/results``).
+and the medians over ``N`` repeats are reported.  Read the ratios, not the absolute
+times.  The metrics of both implementations are compared field by field (largest
+relative difference).  Writes ``DIR/metrics_speed.json`` (default
+``benchmarks/results``).
 """
 
 from __future__ import annotations
@@ -29,6 +32,9 @@ for _k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_k] = "1"
 
 import argparse  # noqa: E402
+import importlib  # noqa: E402
+import importlib.util  # noqa: E402
+import io  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import pickle  # noqa: E402
@@ -83,58 +89,75 @@ def capture(path: Path) -> None:
     path.write_bytes(pickle.dumps([(arrays(lp.sys), arrays(lp.L), lp.outputs, kw) for lp, kw in seen]))
 
 
-def worker(loops_file: Path, repeats: int) -> dict:
-    """Time this interpreter's ``lpv_hinf`` (imported from ``sys.path[0]``)."""
-    import control
-
-    import lpv_hinf
-    from lpv_hinf.analysis.loops import ClosedLoop
-    from lpv_hinf.analysis.metrics import loop_metrics
-
-    rec = pickle.loads(loops_file.read_bytes())
-    loops = [(ClosedLoop(control.ss(*s), control.ss(*lf), o), kw) for s, lf, o, kw in rec]
-    metrics = [loop_metrics(lp, **kw).as_dict() for lp, kw in loops]  # warm-up and values
-    t_lm = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for lp, kw in loops:
-            loop_metrics(lp, **kw)
-        t_lm.append(time.perf_counter() - t0)
-    family, job = _job()
-    family.design_point(job)  # warm-up (imports, caches)
-    t_pt = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        family.design_point(job)
-        t_pt.append(time.perf_counter() - t0)
-    return {
-        "package": str(Path(lpv_hinf.__file__).parent),
-        "loop_metrics_s": t_lm,
-        "design_point_s": t_pt,
-        "metrics": metrics,
-    }
+def _load_alias(pkg_dir: Path, name: str):
+    """Import the package in ``pkg_dir`` under the top-level name ``name`` (its imports are relative)."""
+    spec = importlib.util.spec_from_file_location(
+        name, pkg_dir / "__init__.py", submodule_search_locations=[str(pkg_dir)]
+    )
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def _export(ref: str, dest: Path) -> Path:
     data = subprocess.run(
         ["git", "-C", str(REPO), "archive", ref, "lpv_hinf"], check=True, capture_output=True
     )
-    with tarfile.open(fileobj=__import__("io").BytesIO(data.stdout)) as tf:
+    with tarfile.open(fileobj=io.BytesIO(data.stdout)) as tf:
         tf.extractall(dest, filter="data")
-    return dest
+    return dest / "lpv_hinf"
 
 
-def _run_worker(tree: Path, loops_file: Path, repeats: int) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(tree))
-    out = subprocess.run(
-        [sys.executable, __file__, "--worker", str(loops_file), "--repeats", str(repeats)],
-        env=env,
-        check=True,
-        capture_output=True,
-        text=True,
-        cwd=str(tree),
-    )
-    return json.loads(out.stdout.strip().splitlines()[-1])
+def measure(before_pkg: Path, loops_file: Path, repeats: int) -> dict:
+    """Alternate the two implementations call by call (before, after, before, ...) in this process."""
+    import control
+
+    import lpv_hinf.analysis.metrics as new_metrics
+    import lpv_hinf.workflow.family as new_family
+    from lpv_hinf.analysis.loops import ClosedLoop
+
+    _load_alias(before_pkg, "lpv_hinf_before")
+    old_metrics = importlib.import_module("lpv_hinf_before.analysis.metrics")
+    old_family = importlib.import_module("lpv_hinf_before.workflow.family")
+    old_loops = importlib.import_module("lpv_hinf_before.analysis.loops")
+    rec = pickle.loads(loops_file.read_bytes())
+    impl = {
+        "before": (old_metrics, old_family, old_loops.ClosedLoop),
+        "after": (new_metrics, new_family, ClosedLoop),
+    }
+    loops = {
+        k: [(CL(control.ss(*s), control.ss(*lf), o), kw) for s, lf, o, kw in rec]
+        for k, (_, _, CL) in impl.items()
+    }
+    values = {k: [m.loop_metrics(lp, **kw).as_dict() for lp, kw in loops[k]] for k, (m, _, _) in impl.items()}
+    _, job = _job()
+    for _, fam, _ in impl.values():
+        fam.design_point(job)  # warm-up (imports, caches)
+    t_lm = {k: [] for k in impl}
+    t_pt = {k: [] for k in impl}
+    for r in range(repeats):
+        for k, (m, _, _) in impl.items():
+            t0 = time.perf_counter()
+            for lp, kw in loops[k]:
+                m.loop_metrics(lp, **kw)
+            t_lm[k].append(time.perf_counter() - t0)
+        for k, (_, fam, _) in impl.items():
+            t0 = time.perf_counter()
+            fam.design_point(job)
+            t_pt[k].append(time.perf_counter() - t0)
+        print(
+            f"repeat {r + 1}: loop_metrics before {t_lm['before'][-1]:.3f} s "
+            f"after {t_lm['after'][-1]:.3f} s; "
+            f"design_point before {t_pt['before'][-1]:.3f} s after {t_pt['after'][-1]:.3f} s",
+            flush=True,
+        )
+    return {
+        "loop_metrics_s": t_lm,
+        "design_point_s": t_pt,
+        "metrics": values,
+        "packages": {k: str(Path(m.__file__).parents[1]) for k, (m, _, _) in impl.items()},
+    }
 
 
 def _max_rel_diff(a: dict, b: dict) -> dict[str, float]:
@@ -154,14 +177,12 @@ def _max_rel_diff(a: dict, b: dict) -> dict[str, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--before", default=BEFORE_REF, help="git ref of the implementation before")
-    ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results")
-    ap.add_argument("--worker", type=Path, help=argparse.SUPPRESS)
     ap.add_argument("--save-loops", type=Path, help="write the captured loops as JSON (test data) and stop")
     args = ap.parse_args()
+    sys.path.insert(0, str(REPO))
     if args.save_loops:
-        sys.path.insert(0, str(REPO))
         with tempfile.TemporaryDirectory() as tmp:
             capture(Path(tmp) / "loops.pkl")
             rec = pickle.loads((Path(tmp) / "loops.pkl").read_bytes())
@@ -178,71 +199,54 @@ def main() -> None:
         }
         args.save_loops.write_text(json.dumps(doc))
         return
-    if args.worker:
-        print(json.dumps(worker(args.worker, args.repeats)))
-        return
     import numpy as np
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        sys.path.insert(0, str(REPO))
         loops_file = tmp / "loops.pkl"
         capture(loops_file)
-        before = _export(args.before, tmp / "before")
-        runs = {"before": [], "after": []}
-        for r in range(args.rounds):
-            for name, tree in (("before", before), ("after", REPO)):
-                res = _run_worker(tree, loops_file, args.repeats)
-                runs[name].append(res)
-                print(
-                    f"round {r + 1} {name:6s}: loop_metrics x4 {np.median(res['loop_metrics_s']):.3f} s, "
-                    f"design_point {np.median(res['design_point_s']):.3f} s",
-                    flush=True,
-                )
-    summary = {}
-    for name, rs in runs.items():
-        summary[name] = {
-            "loop_metrics_median_s": float(np.median([t for r in rs for t in r["loop_metrics_s"]])),
-            "design_point_median_s": float(np.median([t for r in rs for t in r["design_point_s"]])),
+        res = measure(_export(args.before, tmp / "before"), loops_file, args.repeats)
+    summary = {
+        k: {
+            "loop_metrics_median_s": float(np.median(res["loop_metrics_s"][k])),
+            "design_point_median_s": float(np.median(res["design_point_s"][k])),
         }
-    diffs = [_max_rel_diff(a, b) for a, b in zip(runs["after"][0]["metrics"], runs["before"][0]["metrics"])]
+        for k in ("before", "after")
+    }
+    diffs = [_max_rel_diff(a, b) for a, b in zip(res["metrics"]["after"], res["metrics"]["before"])]
     worst = {k: max(d.get(k, 0.0) for d in diffs) for k in diffs[0]}
+    b, a = summary["before"], summary["after"]
     doc = {
         "before_ref": args.before,
         "repeats": args.repeats,
-        "rounds": args.rounds,
         "machine": {
             "python": platform.python_version(),
             "cpus": os.cpu_count(),
             "loadavg_at_end": os.getloadavg(),
         },
         "summary": summary,
-        "ratio_loop_metrics": summary["before"]["loop_metrics_median_s"]
-        / summary["after"]["loop_metrics_median_s"],
-        "ratio_design_point": summary["before"]["design_point_median_s"]
-        / summary["after"]["design_point_median_s"],
+        "ratio_loop_metrics": b["loop_metrics_median_s"] / a["loop_metrics_median_s"],
+        "ratio_design_point": b["design_point_median_s"] / a["design_point_median_s"],
         "max_relative_difference_after_vs_before": worst,
-        "runs": {
-            k: [{kk: vv for kk, vv in r.items() if kk != "metrics"} for r in v] for k, v in runs.items()
-        },
+        "times_s": {"loop_metrics": res["loop_metrics_s"], "design_point": res["design_point_s"]},
+        "packages": res["packages"],
     }
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "metrics_speed.json").write_text(json.dumps(doc, indent=1))
-    b, a = summary["before"], summary["after"]
     print("\n| | before | after | ratio |\n|---|---|---|---|")
     print(
-        f"| loop_metrics, 4 loops of one point [s] | {b['loop_metrics_median_s']:.3f} | "
+        f"| loop_metrics, the 4 loops of one point [s] | {b['loop_metrics_median_s']:.3f} | "
         f"{a['loop_metrics_median_s']:.3f} | {doc['ratio_loop_metrics']:.1f} |"
     )
     print(
         f"| design_point (4, 3) [s] | {b['design_point_median_s']:.3f} | {a['design_point_median_s']:.3f} | "
         f"{doc['ratio_design_point']:.2f} |"
     )
-    big = {k: v for k, v in worst.items() if v > 1e-9}
     print("largest relative differences after vs before (> 1e-9):")
-    for k, v in sorted(big.items(), key=lambda kv: -kv[1]):
-        print(f"  {k}: {v:.2e}")
-    print(f"load average at the end: {os.getloadavg()}")
+    for k, v in sorted(worst.items(), key=lambda kv: -kv[1]):
+        if v > 1e-9:
+            print(f"  {k}: {v:.2e}")
+    print(f"packages: {res['packages']}; load average at the end: {os.getloadavg()}")
 
 
 if __name__ == "__main__":

@@ -557,7 +557,13 @@ def load_metrics(
     sys = loop.sys
     horizon = response_horizon(sys, max(minimum_horizon, IAE_WINDOW))
     t = time_grid(sys, horizon)
-    y = step_response(sys, 1, t)
+    return _load_from_response(loop, t, step_response(sys, 1, t), error_output, twist_outputs)
+
+
+def _load_from_response(
+    loop: ClosedLoop, t: np.ndarray, y: np.ndarray, error_output: str, twist_outputs: tuple[str, str]
+) -> LoadMetrics:
+    """:class:`LoadMetrics` from the load-step response ``y`` (all outputs) at the instants ``t``."""
     e = y[loop.index(error_output)]
     ae = np.abs(e)
     peak = float(np.max(ae))
@@ -620,7 +626,11 @@ def loop_metrics(
     horizon = response_horizon(sys, t_ref)
     t = time_grid(sys, horizon)
     im, il = loop.index(reference_output), loop.index(link_output)
-    y = step_response(sys, 0, t)
+    t_ld = time_grid(sys, response_horizon(sys, max(t_load, IAE_WINDOW)))
+    if t_ld.size == t.size and np.array_equal(t_ld, t):  # one pass for both steps
+        y, y_ld = step_responses(sys, [0, 1], t)
+    else:
+        y, y_ld = step_responses(sys, [0], t)[0], step_responses(sys, [1], t_ld)[0]
     motor = step_metrics(t, y[im])
     link = step_metrics(t, y[il])
     current_peak = float(np.max(np.abs(y[loop.index(current_output)])))
@@ -631,11 +641,8 @@ def loop_metrics(
     t_peak = hinf_norm(T)[0]
     gm, pm = classical_margins(loop.L)
     dm = disk_margin(loop.L)
-    ld = load_metrics(
-        loop,
-        load_error_output,
-        twist_outputs=twist_outputs or ("motor_velocity", "link_velocity"),
-        minimum_horizon=t_load,
+    ld = _load_from_response(
+        loop, t_ld, y_ld, load_error_output, twist_outputs or ("motor_velocity", "link_velocity")
     )
     return LoopMetrics(
         stable=True,
