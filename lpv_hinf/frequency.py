@@ -132,9 +132,15 @@ def freqresp(sys: control.LTI, w: np.ndarray) -> np.ndarray:
     Returns
     -------
     ndarray of complex, shape ``w.shape``
+
+    Notes
+    -----
+    From the eigendecomposition when its eigenvectors are well conditioned,
+    otherwise one LU solve per frequency (:meth:`ResponseEvaluator.exact`).
     """
     s = sys if isinstance(sys, control.StateSpace) else control.ss(sys)
     w = np.asarray(w, float)
     x = np.exp(1j * w * float(s.dt)) if s.isdtime(strict=True) else 1j * w
     ev = ResponseEvaluator(s.A, s.B, s.C, s.D)
-    return ev(x)[:, 0, 0].reshape(w.shape)
+    h = ev(x) if ev.modal else ev.exact(x)  # ill-conditioned eigenvectors: LU, not the Schur form
+    return h[:, 0, 0].reshape(w.shape)

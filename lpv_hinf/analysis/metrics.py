@@ -26,9 +26,9 @@ For a loop (continuous or discrete) and its axis:
   velocity still above 5 % of its peak half a second after the step);
 * the peak drive current during the reference step (``current_peak``, per unit step).
 
-All responses are computed exactly at the sample instants (eigen-decomposition
-of the closed loop, or a zero-order-hold recursion when its eigenvectors are
-ill conditioned), so long horizons cost little.
+All responses are computed exactly at the sample instants (the exact
+zero-order-hold transition of each run of equal steps, advanced block-wise:
+:func:`step_responses`), so long horizons cost little.
 """
 
 from __future__ import annotations
