@@ -315,11 +315,15 @@ def _runs(t: np.ndarray, Ts: float | None) -> list[tuple[int, int, float]]:
     i = 0
     while i < steps.size:
         h = steps[i]
-        if Ts is not None:
-            same = np.abs(steps[i:] - h) <= 0.25 * Ts
-        else:
-            same = np.abs(steps[i:] - h) <= 1e-9 * abs(h)
-        j = i + (int(np.argmin(same)) if not np.all(same) else same.size)
+        tol = 0.25 * Ts if Ts is not None else 1e-9 * abs(h)
+        j, width = i + 1, 64  # look ahead in growing windows: linear in the grid size
+        while j < steps.size:
+            same = np.abs(steps[j : j + width] - h) <= tol
+            if not np.all(same):
+                j += int(np.argmin(same))
+                break
+            j += same.size
+            width *= 2
         runs.append((i, j - i, float(h)))
         i = j
     return runs
@@ -352,11 +356,13 @@ def step_responses(sys: control.StateSpace, inputs: list[int], t: np.ndarray) ->
         return np.repeat(Du.T[:, :, None], t.size, axis=2)
     discrete = sys.isdtime(strict=True)
     Ts = float(sys.dt) if discrete else None
-    runs = _runs(t, Ts)
-    if len(runs) > _MODAL_RUNS:
+    steps = np.diff(t)
+    tol = 0.25 * Ts if Ts is not None else 1e-9 * np.abs(steps[1:])
+    if np.count_nonzero(np.abs(np.diff(steps)) > tol) >= _MODAL_RUNS:  # at least that many runs
         y = _modal_steps(A, Bu, C, t, Ts)
         if y is not None:
             return y + Du.T[:, :, None]
+    runs = _runs(t, Ts)
     y = np.empty((t.size, p, m))
     x = np.zeros((n, m))
     if t[0] != 0.0:
