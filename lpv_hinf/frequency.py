@@ -27,7 +27,7 @@ import control
 import numpy as np
 import scipy.linalg as la
 
-__all__ = ["freqresp", "ResponseEvaluator"]
+__all__ = ["freqresp", "ResponseEvaluator", "lu_response"]
 
 _EIG_COND_LIMIT = 1e8
 _BLOCK = 2048  # frequencies per batch (bounds the temporaries to BLOCK * n * max(p, m))
@@ -73,24 +73,8 @@ class ResponseEvaluator:
             self._cz = C @ Z
 
     def exact(self, x: np.ndarray) -> np.ndarray:
-        """Responses by one LU solve of ``(x I - A) v = B`` per point (the original matrices).
-
-        Slower than :meth:`__call__` (``n^3`` per point), but its errors are
-        those of the data: an orthogonal or modal transformation of a closed
-        loop with clustered, nearly cancelling poles (a discrete loop near
-        ``z = 1``) can lose five digits that this solve keeps.
-        """
-        x = np.asarray(x, complex).reshape(-1)
-        if self.n == 0:
-            return np.broadcast_to(self.D, (x.size,) + self.shape).copy()
-        out = np.empty((x.size,) + self.shape, complex)
-        eye = np.eye(self.n)
-        for k in range(0, x.size, _BLOCK // 4):
-            xs = x[k : k + _BLOCK // 4]
-            M = xs[:, None, None] * eye[None] - self._A[None]
-            v = np.linalg.solve(M, np.broadcast_to(self._B, (xs.size,) + self._B.shape))
-            out[k : k + xs.size] = self._C @ v + self.D
-        return out
+        """Responses by one LU solve per point with the original matrices (:func:`lu_response`)."""
+        return lu_response(self._A, self._B, self._C, self.D, x)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """Responses at the complex points ``x`` (flattened): shape ``(x.size, p, m)``."""
@@ -116,6 +100,31 @@ class ResponseEvaluator:
         for i in range(n - 1, -1, -1):
             v[i] = (zb[i] + T[i, i + 1 :] @ v[i + 1 :]) / (d - T[i, i])
         return (self._cz @ v).reshape(self.shape[0], x.size, m).transpose(1, 0, 2) + self.D
+
+
+def lu_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``C (x I - A)^-1 B + D`` by one LU solve of ``(x I - A) v = B`` per point: shape ``(x.size, p, m)``.
+
+    Slower than :class:`ResponseEvaluator` (``n^3`` per point), but its errors
+    are those of the data: an orthogonal or modal transformation of a closed
+    loop with clustered, nearly cancelling poles (a discrete loop near
+    ``z = 1``) or with a pole a million times faster than the others can lose
+    five digits that this solve keeps.
+    """
+    A, C = np.asarray(A, float), np.asarray(C, float)
+    B, D = np.asarray(B).astype(complex), np.asarray(D).astype(complex)
+    x = np.asarray(x, complex).reshape(-1)
+    n = A.shape[0]
+    if n == 0:
+        return np.broadcast_to(D, (x.size,) + D.shape).copy()
+    out = np.empty((x.size,) + D.shape, complex)
+    eye = np.eye(n)
+    for k in range(0, x.size, _BLOCK // 4):
+        xs = x[k : k + _BLOCK // 4]
+        M = xs[:, None, None] * eye[None] - A[None]
+        v = np.linalg.solve(M, np.broadcast_to(B, (xs.size,) + B.shape))
+        out[k : k + xs.size] = C @ v + D
+    return out
 
 
 def freqresp(sys: control.LTI, w: np.ndarray) -> np.ndarray:

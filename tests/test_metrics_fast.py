@@ -271,3 +271,34 @@ def test_step_responses_on_a_non_uniform_grid_use_the_eigendecomposition():
     ref_y = ref.ref_step_response(sys, 0, t_log)[0]
     np.testing.assert_allclose(yl, ref_y, rtol=1e-10, atol=1e-12)
     assert timebase(sys) == 0
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_checked_norm_matches_the_previous_sweep_on_random_mimo_systems(seed):
+    # the synthesis re-checks every gamma with hinf_norm: random MIMO systems, continuous and sampled,
+    # some with a lightly damped pole pair; the previous sweep + AB13DD reconciliation as reference
+    rng = np.random.default_rng(100 + seed)
+    n = 4 + seed
+    A = rng.normal(size=(n, n))
+    A -= (np.max(np.linalg.eigvals(A).real) + 0.3) * np.eye(n)
+    if seed % 2:
+        wn, z = 40.0 * (1 + seed), 10.0 ** -(1 + seed % 3)
+        A[:2, :2] = [[0.0, 1.0], [-(wn**2), -2 * z * wn]]
+        A[2:, :2] = 0.0
+    sys = control.ss(A, rng.normal(size=(n, 2)), rng.normal(size=(3, n)), 0.1 * rng.normal(size=(3, 2)))
+    for s in (sys, control.sample_system(sys, 2e-3)):
+        e = hinf_norm_checked(s)
+        assert e.value == pytest.approx(ref.ref_hinf_norm(s), rel=1e-7)
+        assert math.isfinite(e.ab13dd) and e.method in ("agree", "sweep", "sweep-certified", "ab13dd")
+
+
+def test_sweep_uses_lu_where_the_modal_formula_is_wrong():
+    # a closed loop with a pole at -1.04e9 rad/s (tests/data/fast_pole_closed_loop.json): its peak is the
+    # DC gain, 0.998870100774781 by a 50-digit mpmath solve; the modal formula gives 0.998961 (wrong by 9e-5,
+    # although the eigenvectors are conditioned < 1e8) and AB13DD 0.999092
+    d = json.loads((DATA.parent / "fast_pole_closed_loop.json").read_text())
+    sys = control.ss(*[np.array(d[k], float) for k in "ABCD"])
+    peak, w = peak_gain_sweep(sys)
+    assert peak == pytest.approx(d["dc_gain_norm_mpmath_50_digits"], rel=1e-8)
+    old = ref.ref_peak_gain_sweep(sys)[0]
+    assert abs(old - d["dc_gain_norm_mpmath_50_digits"]) > 5e-5  # what the previous sweep reported

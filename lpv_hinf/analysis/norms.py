@@ -7,9 +7,10 @@ independent ways and the two are reconciled:
 * SLICOT AB13DD (through Slycot), the two-step Bruinsma-Steinbuch iteration;
 * :func:`peak_gain_sweep`: the largest singular value on a dense logarithmic
   frequency grid, with extra points packed around every lightly damped pole
-  (``omega_n (1 +- k zeta)``) and the largest local maxima refined by a
-  batched zoom; the responses come from one decomposition of ``A``
-  (:class:`lpv_hinf.frequency.ResponseEvaluator`), not from AB13DD's code.
+  (``omega_n (1 +- k zeta)``) and the largest local maxima refined; the
+  responses come from one decomposition of ``A`` checked against LU solves
+  with the original matrices, which give the values where the two disagree
+  (:func:`peak_gain_sweep`), and share no code with AB13DD.
 
 A sweep value is attained at a frequency, so it is a true lower bound of the
 norm; when AB13DD returns less than the sweep (seen on ``S = 1/(1 + L)`` of a
@@ -29,9 +30,10 @@ import control
 import numpy as np
 import scipy.linalg as la
 import slycot
+from scipy.optimize import minimize_scalar
 
 from ..errors import LpvHinfError
-from ..frequency import ResponseEvaluator
+from ..frequency import ResponseEvaluator, lu_response
 
 __all__ = [
     "NormEstimate",
@@ -121,8 +123,24 @@ def hinf_norm_ab13dd(sys: control.StateSpace, *, tol: float = 1e-10) -> tuple[fl
 def _sigma_max(G: np.ndarray) -> np.ndarray:
     """Largest singular value of each matrix of the stack ``G`` (shape ``(w, p, m)``)."""
     if G.shape[1] == 1 or G.shape[2] == 1:
-        return np.sqrt(np.sum(G.real**2 + G.imag**2, axis=(1, 2)))
+        return np.sqrt(np.sum(np.abs(G) ** 2, axis=(1, 2)))
     return np.linalg.svd(G, compute_uv=False)[:, 0]
+
+
+class _Modal:
+    """``C (x I - A)^-1 B + D`` from the eigendecomposition, computed once (``ok``: well conditioned)."""
+
+    def __init__(self, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray) -> None:
+        self.lam, V = np.linalg.eig(A)
+        self.ok = bool(np.linalg.cond(V) <= _EIG_COND_LIMIT)
+        if self.ok:
+            self.cv = C @ V
+            self.vb = np.linalg.solve(V, B)
+            self.D = D
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, complex).reshape(-1)
+        return np.einsum("pi,wi,im->wpm", self.cv, 1.0 / (x[:, None] - self.lam[None, :]), self.vb) + self.D
 
 
 def _sigma_max_at(A, B, C, D, x: np.ndarray) -> np.ndarray:
@@ -134,6 +152,8 @@ _REFINE_POINTS = 9  # samples per bracket and zoom step (the bracket shrinks 4-f
 _REFINE_XTOL = 1e-12  # relative width of a bracket at which the zoom stops
 _REFINE_VTOL = 1e-12  # ... or relative spread of its samples (the peak cannot be higher by more)
 _REFINE_WITHIN = 0.9  # local maxima refined: those at least this fraction of the largest one
+_EIG_COND_LIMIT = 1e8  # eigenvectors conditioned better than this: the modal formula is tried
+_MODAL_RTOL = 1e-9  # ... and kept when within this (times the peak) of LU at the probes
 _FAST_RTOL = 1e-3  # the fast grid is trusted to locate peaks when within this (times the peak) of LU
 _PROBE_EVERY = 32  # ... checked at the located peaks and at every this many grid points
 
@@ -189,21 +209,25 @@ def peak_gain_sweep(
     to a hundred times the fastest (continuous) or to the Nyquist frequency
     (discrete), with 41 extra points in ``omega_n (1 +- 6 zeta)`` around every
     pole of damping ``zeta < 0.5`` (a resonance of width ``2 zeta omega_n``
-    cannot fall between grid points).  Of the eight largest local maxima,
-    those within 10 % of the largest (a grid point is within about 1 % of
-    its resonance peak) are then refined, all together, by a zoom between
-    their neighbours (:func:`_refine_peaks`) until the samples of a bracket
-    agree to 1e-12 (or it is 1e-12 wide).  The value is attained at the returned frequency, so it never
-    exceeds the true norm.
+    cannot fall between grid points).  The value is attained at the returned
+    frequency, so it never exceeds the true norm.  Evaluation:
 
-    The grid is evaluated by the fast path of
-    :class:`lpv_hinf.frequency.ResponseEvaluator` (eigenvectors, or the Schur
-    form when they are ill conditioned), which only locates the peaks: every
-    value that can be returned is computed by
-    :meth:`~lpv_hinf.frequency.ResponseEvaluator.exact` (one LU solve with the
-    original matrices per frequency).  The fast values are checked by LU at
-    the located peaks and at every 32nd grid point; when they differ there by
-    more than 0.1 % of the peak, the whole grid is recomputed by LU.
+    * well-conditioned eigenvectors (condition <= 1e8) whose modal formula
+      agrees with an LU solve to 1e-9 of the peak at the probe points (the
+      located peaks and every 32nd grid point): the grid and the refinement
+      use the eigendecomposition, computed once, and each of the eight
+      largest local maxima is refined by a bounded scalar search between its
+      neighbours (to 1e-12 relative in frequency);
+    * otherwise (ill-conditioned eigenvectors, e.g. a discrete loop with
+      clustered poles near ``z = 1``, or a pole a million times faster than
+      the others) every value that can be returned is an LU solve with the
+      original matrices (:func:`lpv_hinf.frequency.lu_response`); the fast
+      grid (modal or Schur form) only locates the peaks, and is replaced by LU
+      everywhere when it is off by more than 0.1 % of the peak at the probes.
+      Of the eight largest local maxima those within 10 % of the largest (a
+      grid point is within about 1 % of its resonance peak) are refined
+      together by a zoom (:func:`_refine_peaks`) until the samples of a
+      bracket agree to 1e-12.
 
     Parameters
     ----------
@@ -222,8 +246,7 @@ def peak_gain_sweep(
     dt = float(sys.dt) if discrete else 0.0
     nyq = math.pi / dt if discrete else math.inf
     top = min(nyq, max_frequency) if max_frequency is not None else nyq
-    ev = ResponseEvaluator(A, B, C, D)
-    poles = ev.poles
+    poles = np.linalg.eigvals(A) if A.size else np.zeros(0, complex)
     if discrete and poles.size:
         nz = np.abs(poles) > 0
         poles = np.log(poles[nz]) / dt
@@ -248,37 +271,54 @@ def peak_gain_sweep(
         return np.exp(1j * om * dt) if discrete else 1j * om
 
     def sigma_exact(om: np.ndarray) -> np.ndarray:
-        return _sigma_max(ev.exact(x_of(om)))
+        return _sigma_max(lu_response(A, B, C, D, x_of(om)))
 
+    def local_maxima(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        inner = np.nonzero((g[1:-1] >= g[:-2]) & (g[1:-1] >= g[2:]))[0] + 1
+        cand = inner[np.argsort(g[inner])[::-1][:8]]
+        return cand, np.unique(np.append(cand, int(np.argmax(g))))
+
+    modal = _Modal(A, B, C, D) if A.size else None
+    ev = modal if modal is not None and modal.ok else ResponseEvaluator(A, B, C, D)
     with np.errstate(all="ignore"):
         g = _sigma_max(ev(x_of(w)))
     g = np.where(np.isfinite(g), g, 0.0)
-    inner = np.nonzero((g[1:-1] >= g[:-2]) & (g[1:-1] >= g[2:]))[0] + 1
-    cand = inner[np.argsort(g[inner])[::-1][:8]]
-    top = np.unique(np.append(cand, int(np.argmax(g))))
-    probe = np.unique(np.concatenate([top, np.arange(0, w.size, _PROBE_EVERY)]))
+    cand, tops = local_maxima(g)
+    probe = np.unique(np.concatenate([tops, np.arange(0, w.size, _PROBE_EVERY)]))
     with np.errstate(all="ignore"):
         gp = sigma_exact(w[probe])
     gp = np.where(np.isfinite(gp), gp, 0.0)
-    ge = gp[np.searchsorted(probe, top)]
-    if np.any(np.abs(gp - g[probe]) > _FAST_RTOL * max(float(np.max(gp)), 1e-300)):
-        # the fast path is off by more than it may be to locate peaks: the whole grid by LU
-        with np.errstate(all="ignore"):
-            g = sigma_exact(w)
-        g = np.where(np.isfinite(g), g, 0.0)
-        inner = np.nonzero((g[1:-1] >= g[:-2]) & (g[1:-1] >= g[2:]))[0] + 1
-        cand = inner[np.argsort(g[inner])[::-1][:8]]
-        top = np.unique(np.append(cand, int(np.argmax(g))))
-        ge = g[top]
-    best = int(np.argmax(ge))
-    peak, wpk = float(ge[best]), float(w[top[best]])
-    gc = ge[np.searchsorted(top, cand)]
-    cand = cand[gc >= _REFINE_WITHIN * peak]
-    if cand.size:
-        vals, freqs = _refine_peaks(sigma_exact, w[cand - 1], w[cand + 1])
-        k = int(np.argmax(vals))
-        if vals[k] > peak:
-            peak, wpk = float(vals[k]), float(freqs[k])
+    gap = float(np.max(np.abs(gp - g[probe]))) / max(float(np.max(gp)), 1e-300)
+    if ev is modal and gap <= _MODAL_RTOL:
+        # the eigendecomposition is as good as LU here: refine with it (one bounded scalar search each)
+        best = int(np.argmax(g))
+        peak, wpk = float(g[best]), float(w[best])
+        for i in cand:
+            a, b = float(w[i - 1]), float(w[i + 1])
+
+            def f(om: float) -> float:
+                return -float(_sigma_max(modal(x_of(np.array([om]))))[0])
+
+            r = minimize_scalar(f, bounds=(a, b), method="bounded", options={"xatol": 1e-12 * b})
+            if -r.fun > peak:
+                peak, wpk = float(-r.fun), float(r.x)
+    else:
+        # every value by LU; the fast grid only locates the peaks, unless it is off by too much
+        ge = gp[np.searchsorted(probe, tops)]
+        if gap > _FAST_RTOL:
+            with np.errstate(all="ignore"):
+                g = sigma_exact(w)
+            g = np.where(np.isfinite(g), g, 0.0)
+            cand, tops = local_maxima(g)
+            ge = g[tops]
+        best = int(np.argmax(ge))
+        peak, wpk = float(ge[best]), float(w[tops[best]])
+        cand = cand[ge[np.searchsorted(tops, cand)] >= _REFINE_WITHIN * peak]
+        if cand.size:
+            vals, freqs = _refine_peaks(sigma_exact, w[cand - 1], w[cand + 1])
+            k = int(np.argmax(vals))
+            if vals[k] > peak:
+                peak, wpk = float(vals[k]), float(freqs[k])
     if not discrete and max_frequency is None and D.size:
         dinf = float(np.linalg.norm(D, 2))
         if dinf > peak:
