@@ -143,11 +143,6 @@ class _Modal:
         return np.einsum("pi,wi,im->wpm", self.cv, 1.0 / (x[:, None] - self.lam[None, :]), self.vb) + self.D
 
 
-def _sigma_max_at(A, B, C, D, x: np.ndarray) -> np.ndarray:
-    """Largest singular value of ``C (x I - A)^-1 B + D`` for every complex ``x``."""
-    return _sigma_max(ResponseEvaluator(A, B, C, D)(x))
-
-
 _REFINE_POINTS = 9  # samples per bracket and zoom step (the bracket shrinks 4-fold per step)
 _REFINE_XTOL = 1e-12  # relative width of a bracket at which the zoom stops
 _REFINE_VTOL = 1e-12  # ... or relative spread of its samples (the peak cannot be higher by more)
