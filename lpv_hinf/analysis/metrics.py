@@ -26,9 +26,9 @@ For a loop (continuous or discrete) and its axis:
   velocity still above 5 % of its peak half a second after the step);
 * the peak drive current during the reference step (``current_peak``, per unit step).
 
-All responses are computed exactly at the sample instants (eigen-decomposition
-of the closed loop, or a zero-order-hold recursion when its eigenvectors are
-ill conditioned), so long horizons cost little.
+All responses are computed exactly at the sample instants (the exact
+zero-order-hold transition of each run of equal steps, advanced block-wise:
+:func:`step_responses`), so long horizons cost little.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ import control
 import numpy as np
 import scipy.linalg as la
 
-from ..frequency import freqresp
+from ..frequency import ResponseEvaluator
 from ..model.axis import AxisParameters
 from .loops import ClosedLoop, position_loop, timebase, velocity_loop
 from .norms import hinf_norm, is_stable
@@ -53,6 +53,7 @@ __all__ = [
     "step_metrics",
     "load_metrics",
     "step_response",
+    "step_responses",
     "simulate",
     "response_horizon",
     "time_grid",
@@ -233,97 +234,184 @@ def time_grid(sys: control.StateSpace, t_end: float) -> np.ndarray:
     return t
 
 
-def _recursion(A: np.ndarray, b: np.ndarray, t: np.ndarray, Ts: float | None, block: int = 256) -> np.ndarray:
-    """Step-response states at ``t`` by an exact zero-order-hold recursion.
+def _compose(P1: np.ndarray, G1: np.ndarray, P2: np.ndarray, G2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The step ``x -> P2 (P1 x + G1) + G2`` (first 1, then 2) of two affine steps."""
+    return P2 @ P1, P2 @ G1 + G2
 
-    Each run of equal steps ``h`` is advanced ``block`` samples at a time:
-    ``x[k m + j] = Phi^j x[k m] + Gamma_j`` with the powers of the one-step
-    transition precomputed, so the Python loop runs ``N / block`` times.
+
+def _affine_power(Phi: np.ndarray, Gam: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """``k`` repetitions of the affine step ``x -> Phi x + Gam``, by repeated squaring."""
+    n = Phi.shape[0]
+    P, G = np.eye(n), np.zeros_like(Gam)
+    Pk, Gk = Phi, Gam
+    while k > 0:
+        if k & 1:
+            P, G = _compose(P, G, Pk, Gk)
+        k >>= 1
+        if k:
+            Pk, Gk = _compose(Pk, Gk, Pk, Gk)
+    return P, G
+
+
+def _transition(A: np.ndarray, B: np.ndarray, h: float, Ts: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """State transition ``x(t + h) = Phi x(t) + Gam`` under a constant unit input on every column of ``B``.
+
+    Continuous: the exact zero-order-hold pair from one matrix exponential;
+    discrete: ``h / Ts`` steps of the difference equation.
     """
-    n = A.shape[0]
-    x = np.zeros((n, t.size))
+    n, m = B.shape
+    if Ts is not None:
+        return _affine_power(A, B, int(round(h / Ts)))
+    M = la.expm(np.block([[A, B], [np.zeros((m, n + m))]]) * h)
+    return M[:n, :n], M[:n, n:]
+
+
+_BLOCK_STEPS = 16  # longest block of the block-wise recursion (see _uniform_run)
+
+
+def _uniform_run(
+    Phi: np.ndarray, Gam: np.ndarray, C: np.ndarray, x0: np.ndarray, count: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Outputs ``C x_k`` (without ``D``) for ``k = 1..count`` of ``x_{k+1} = Phi x_k + Gam``, and ``x_count``.
+
+    With ``q`` blocks of ``r`` steps, ``x_{q r + j} = Phi^j x_{q r} + S_j``
+    (``S_j = Gam + Phi Gam + ... + Phi^{j-1} Gam``): the ``r`` products
+    ``C Phi^j`` and ``C S_j`` and the ``q`` block starts are computed by
+    recursion, and every output by one matrix product; no state trajectory is
+    stored.  ``r`` is at most :data:`_BLOCK_STEPS`: on the discrete paper
+    position loop (eigenvector condition 2e12) the rounding of ``C Phi^j``
+    grows with ``j`` (relative error 6e-8 with blocks of 16 steps, 7e-6 with
+    256, against a sample-by-sample recursion).
+    """
+    n, m = Gam.shape
+    p = C.shape[0]
+    r = min(_BLOCK_STEPS, max(1, int(2 ** math.ceil(math.log2(math.sqrt(count))))))
+    q = -(-count // r)  # ceil
+    CP = np.empty((r, p, n))
+    CS = np.empty((r, p, m))
+    CP[0], CS[0] = C, 0.0
+    for j in range(1, r):  # C Phi^j and C S_j
+        CS[j] = CS[j - 1] + CP[j - 1] @ Gam
+        CP[j] = CP[j - 1] @ Phi
+    Pr, Gr = _affine_power(Phi, Gam, r)
+    X = np.empty((q + 1, n, m))  # block starts x_0, x_r, x_2r, ...
+    X[0] = x0
+    for k in range(q):
+        X[k + 1] = Pr @ X[k] + Gr
+    # y_{k r + j} = C Phi^j x_{k r} + C S_j for j = 0..r-1, k = 0..q
+    Y = np.tensordot(CP, X, axes=([2], [1]))  # (r, p, q + 1, m)
+    Y = Y.transpose(2, 0, 1, 3) + CS[None]  # (q + 1, r, p, m)
+    Y = Y.reshape((q + 1) * r, p, m)[1 : count + 1]
+    kq, j = divmod(count, r)  # the state after the last step, for a following run
+    Pj, Gj = _affine_power(Phi, Gam, j)
+    xend = Pj @ X[kq] + Gj
+    return Y, xend
+
+
+def _runs(t: np.ndarray, Ts: float | None) -> list[tuple[int, int, float]]:
+    """Runs of equal steps of ``t``: ``(first index, number of steps, step)``."""
     steps = np.diff(t)
+    runs = []
     i = 0
     while i < steps.size:
         h = steps[i]
-        j = i
-        while j < steps.size and abs(steps[j] - h) <= 1e-9 * h:
-            j += 1
-        if Ts is not None:
-            m = int(round(h / Ts))
-            Phi = np.linalg.matrix_power(A, m)
-            Gam = np.zeros(n)
-            p = b.copy()
-            for _ in range(m):
-                Gam += p
-                p = A @ p
-        else:
-            M = la.expm(np.block([[A, b[:, None]], [np.zeros((1, n + 1))]]) * h)
-            Phi, Gam = M[:n, :n], M[:n, n]
-        nb = min(block, j - i)
-        P = np.empty((nb, n, n))
-        G = np.empty((nb, n))
-        P[0], G[0] = Phi, Gam
-        for q in range(1, nb):
-            P[q] = Phi @ P[q - 1]
-            G[q] = Phi @ G[q - 1] + Gam
-        k = i
-        xk = x[:, i].copy()
-        while k < j:
-            c = min(nb, j - k)
-            xs = P[:c] @ xk + G[:c]
-            x[:, k + 1 : k + 1 + c] = xs.T
-            xk = xs[-1]
-            k += c
+        tol = 0.25 * Ts if Ts is not None else 1e-9 * abs(h)
+        j, width = i + 1, 64  # look ahead in growing windows: linear in the grid size
+        while j < steps.size:
+            same = np.abs(steps[j : j + width] - h) <= tol
+            if not np.all(same):
+                j += int(np.argmin(same))
+                break
+            j += same.size
+            width *= 2
+        runs.append((i, j - i, float(h)))
         i = j
-    return x
+    return runs
+
+
+_MODAL_RUNS = 32  # grids with more runs of equal steps than this use the eigendecomposition
+
+
+def step_responses(sys: control.StateSpace, inputs: list[int], t: np.ndarray) -> np.ndarray:
+    """Unit-step responses of every output to each input of ``inputs`` at the instants ``t``.
+
+    Exact at every instant up to rounding, from zero state at ``t = 0`` (for a
+    discrete system the instants must be multiples of its sample time).  On a
+    grid made of a few runs of equal steps (:func:`time_grid`,
+    :func:`simulate`) the state is advanced by the exact zero-order-hold
+    transition of each run (block-wise, :func:`_uniform_run`), whatever the
+    conditioning of ``A``.  On other grids with well-conditioned eigenvectors:
+    ``x(t) = V diag((e^{lambda t} - 1)/lambda) V^-1 b`` (discrete:
+    ``(1 - lambda^k)/(1 - lambda)``).
+
+    Returns
+    -------
+    y : ndarray (len(inputs), n_outputs, len(t))
+    """
+    A, B, C, D = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
+    t = np.asarray(t, float)
+    Bu, Du = B[:, inputs], D[:, inputs]
+    n, m, p = A.shape[0], len(inputs), C.shape[0]
+    if n == 0:
+        return np.repeat(Du.T[:, :, None], t.size, axis=2)
+    discrete = sys.isdtime(strict=True)
+    Ts = float(sys.dt) if discrete else None
+    steps = np.diff(t)
+    tol = 0.25 * Ts if Ts is not None else 1e-9 * np.abs(steps[1:])
+    if np.count_nonzero(np.abs(np.diff(steps)) > tol) >= _MODAL_RUNS:  # at least that many runs
+        y = _modal_steps(A, Bu, C, t, Ts)
+        if y is not None:
+            return y + Du.T[:, :, None]
+    runs = _runs(t, Ts)
+    y = np.empty((t.size, p, m))
+    x = np.zeros((n, m))
+    if t[0] != 0.0:
+        x = _transition(A, Bu, float(t[0]), Ts)[1]
+    y[0] = C @ x
+    for i, count, h in runs:
+        Phi, Gam = _transition(A, Bu, h, Ts)
+        y[i + 1 : i + 1 + count], x = _uniform_run(Phi, Gam, C, x, count)
+    return y.transpose(2, 1, 0) + Du.T[:, :, None]
+
+
+def _modal_steps(
+    A: np.ndarray, Bu: np.ndarray, C: np.ndarray, t: np.ndarray, Ts: float | None
+) -> np.ndarray | None:
+    """Step responses (without ``D``) from the eigendecomposition; None when it is ill conditioned."""
+    lam, V = np.linalg.eig(A)
+    if np.linalg.cond(V) > _EIG_COND_LIMIT:
+        return None
+    vb = np.linalg.solve(V, Bu.astype(complex))  # (n, m)
+    with np.errstate(all="ignore"):
+        if Ts is not None:
+            k = np.rint(t / Ts)
+            one = np.abs(1.0 - lam) < 1e-14
+            g = np.where(
+                one[:, None],
+                k[None, :],
+                (1.0 - lam[:, None] ** k[None, :]) / np.where(one, 1.0, 1.0 - lam)[:, None],
+            )
+        else:
+            small = np.abs(lam) < 1e-14
+            g = np.where(
+                small[:, None],
+                t[None, :],
+                np.expm1(lam[:, None] * t[None, :]) / np.where(small, 1.0, lam)[:, None],
+            )
+    cv = C @ V  # (p, n)
+    return np.stack([(cv @ (vb[:, j][:, None] * g)).real for j in range(Bu.shape[1])])
 
 
 def step_response(sys: control.StateSpace, u_index: int, t: np.ndarray) -> np.ndarray:
     """Unit-step response of every output to input ``u_index`` at the instants ``t``.
 
-    Exact at every instant (for a discrete system the instants must be
-    multiples of its sample time): ``x(t) = V diag((e^{lambda t} - 1)/lambda) V^-1 b``
-    (discrete: ``(1 - lambda^k)/(1 - lambda)``) when the eigenvectors of ``A`` are
-    well conditioned, else a zero-order-hold recursion on each run of equal
-    steps.
+    See :func:`step_responses` (several inputs at once) for the method.
 
     Returns
     -------
     y : ndarray (n_outputs, len(t))
     """
-    A, B, C, D = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
-    t = np.asarray(t, float)
-    b = B[:, u_index]
-    d = D[:, u_index]
-    n = A.shape[0]
-    if n == 0:
-        return np.repeat(d[:, None], t.size, axis=1)
-    discrete = sys.isdtime(strict=True)
-    Ts = float(sys.dt) if discrete else 0.0
-    lam, V = np.linalg.eig(A)
-    if np.linalg.cond(V) <= _EIG_COND_LIMIT:
-        vb = np.linalg.solve(V, b.astype(complex))
-        with np.errstate(all="ignore"):
-            if discrete:
-                k = np.rint(t / Ts)
-                one = np.abs(1.0 - lam) < 1e-14
-                g = np.where(
-                    one[:, None],
-                    k[None, :],
-                    (1.0 - lam[:, None] ** k[None, :]) / np.where(one, 1.0, 1.0 - lam)[:, None],
-                )
-            else:
-                small = np.abs(lam) < 1e-14
-                g = np.where(
-                    small[:, None],
-                    t[None, :],
-                    np.expm1(lam[:, None] * t[None, :]) / np.where(small, 1.0, lam)[:, None],
-                )
-        x = (V @ (vb[:, None] * g)).real
-    else:
-        x = _recursion(A, b, t, Ts if discrete else None)
-    return C @ x + d[:, None]
+    return step_responses(sys, [u_index], t)[0]
 
 
 def simulate(
@@ -404,9 +492,19 @@ def classical_margins(L: control.StateSpace, *, n_freq: int = 4000) -> tuple[flo
     lo = max(1e-4, 1e-2 * float(np.min(poles[poles > 1e-9], initial=1.0)))
     hi = math.pi / float(L.dt) * 0.999 if L.isdtime(strict=True) else 1e3 * float(np.max(poles, initial=1.0))
     w = np.logspace(math.log10(lo), math.log10(hi), n_freq)
-    h = freqresp(L, w).reshape(-1)
+    x = np.exp(1j * w * float(L.dt)) if L.isdtime(strict=True) else 1j * w
+    ev = ResponseEvaluator(L.A, L.B, L.C, L.D)
+    h = ev(x)[:, 0, 0]
+    # the fast path locates the crossings; the points around them are recomputed by LU
     mag = np.abs(h)
     ph = np.degrees(np.unwrap(np.angle(h)))
+    shifted = (ph + 180.0) / 360.0
+    near = np.union1d(np.nonzero(np.diff(np.sign(mag - 1.0)))[0], np.nonzero(np.diff(np.floor(shifted)))[0])
+    near = np.unique(np.clip(np.concatenate([near - 1, near, near + 1, near + 2]), 0, w.size - 1))
+    if near.size:
+        h[near] = ev.exact(x[near])[:, 0, 0]
+        mag = np.abs(h)
+        ph = np.degrees(np.unwrap(np.angle(h)))
     pms = []
     for i in np.nonzero(np.diff(np.sign(mag - 1.0)))[0]:
         f = (1.0 - mag[i]) / (mag[i + 1] - mag[i])
@@ -465,7 +563,13 @@ def load_metrics(
     sys = loop.sys
     horizon = response_horizon(sys, max(minimum_horizon, IAE_WINDOW))
     t = time_grid(sys, horizon)
-    y = step_response(sys, 1, t)
+    return _load_from_response(loop, t, step_response(sys, 1, t), error_output, twist_outputs)
+
+
+def _load_from_response(
+    loop: ClosedLoop, t: np.ndarray, y: np.ndarray, error_output: str, twist_outputs: tuple[str, str]
+) -> LoadMetrics:
+    """:class:`LoadMetrics` from the load-step response ``y`` (all outputs) at the instants ``t``."""
     e = y[loop.index(error_output)]
     ae = np.abs(e)
     peak = float(np.max(ae))
@@ -528,7 +632,11 @@ def loop_metrics(
     horizon = response_horizon(sys, t_ref)
     t = time_grid(sys, horizon)
     im, il = loop.index(reference_output), loop.index(link_output)
-    y = step_response(sys, 0, t)
+    t_ld = time_grid(sys, response_horizon(sys, max(t_load, IAE_WINDOW)))
+    if t_ld.size == t.size and np.array_equal(t_ld, t):  # one pass for both steps
+        y, y_ld = step_responses(sys, [0, 1], t)
+    else:
+        y, y_ld = step_responses(sys, [0], t)[0], step_responses(sys, [1], t_ld)[0]
     motor = step_metrics(t, y[im])
     link = step_metrics(t, y[il])
     current_peak = float(np.max(np.abs(y[loop.index(current_output)])))
@@ -539,11 +647,8 @@ def loop_metrics(
     t_peak = hinf_norm(T)[0]
     gm, pm = classical_margins(loop.L)
     dm = disk_margin(loop.L)
-    ld = load_metrics(
-        loop,
-        load_error_output,
-        twist_outputs=twist_outputs or ("motor_velocity", "link_velocity"),
-        minimum_horizon=t_load,
+    ld = _load_from_response(
+        loop, t_ld, y_ld, load_error_output, twist_outputs or ("motor_velocity", "link_velocity")
     )
     return LoopMetrics(
         stable=True,

@@ -7,8 +7,10 @@ independent ways and the two are reconciled:
 * SLICOT AB13DD (through Slycot), the two-step Bruinsma-Steinbuch iteration;
 * :func:`peak_gain_sweep`: the largest singular value on a dense logarithmic
   frequency grid, with extra points packed around every lightly damped pole
-  (``omega_n (1 +- k zeta)``) and each local maximum refined by a bounded
-  scalar search.
+  (``omega_n (1 +- k zeta)``) and the largest local maxima refined; the
+  responses come from one decomposition of ``A`` checked against LU solves
+  with the original matrices, which give the values where the two disagree
+  (:func:`peak_gain_sweep`), and share no code with AB13DD.
 
 A sweep value is attained at a frequency, so it is a true lower bound of the
 norm; when AB13DD returns less than the sweep (seen on ``S = 1/(1 + L)`` of a
@@ -21,6 +23,7 @@ peak.  Neither route alone is trusted.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import control
@@ -30,6 +33,7 @@ import slycot
 from scipy.optimize import minimize_scalar
 
 from ..errors import LpvHinfError
+from ..frequency import ResponseEvaluator, lu_response
 
 __all__ = [
     "NormEstimate",
@@ -42,7 +46,6 @@ __all__ = [
     "spectral_abscissa",
 ]
 
-_EIG_COND_LIMIT = 1e8
 _AGREE_RTOL = 1e-6  # AB13DD and the sweep agree when within this relative gap
 
 
@@ -117,31 +120,79 @@ def hinf_norm_ab13dd(sys: control.StateSpace, *, tol: float = 1e-10) -> tuple[fl
     return float(gpeak), float(fpeak)
 
 
-def _sigma_max_at(A, B, C, D, x: np.ndarray) -> np.ndarray:
-    """Largest singular value of ``C (x I - A)^-1 B + D`` for every complex ``x``."""
-    n = A.shape[0]
-    x = np.asarray(x, complex).reshape(-1)
-    if n == 0:
-        G = np.broadcast_to(D.astype(complex), (x.size,) + D.shape)
-    else:
-        lam, V = np.linalg.eig(A)
-        if np.linalg.cond(V) <= _EIG_COND_LIMIT:
-            cv = C @ V
-            vb = np.linalg.solve(V, B)
-            G = np.einsum("pi,wi,im->wpm", cv, 1.0 / (x[:, None] - lam[None, :]), vb) + D
-        else:  # defective or nearly so: batched solves, block by block
-            G = np.empty((x.size,) + D.shape, complex)
-            eye = np.eye(n)
-            for k in range(0, x.size, 512):
-                xs = x[k : k + 512]
-                M = xs[:, None, None] * eye[None] - A[None]
-                G[k : k + 512] = C @ np.linalg.solve(
-                    M, np.broadcast_to(B.astype(complex), (xs.size,) + B.shape)
-                )
-                G[k : k + 512] += D
+def _sigma_max(G: np.ndarray) -> np.ndarray:
+    """Largest singular value of each matrix of the stack ``G`` (shape ``(w, p, m)``)."""
     if G.shape[1] == 1 or G.shape[2] == 1:
         return np.sqrt(np.sum(np.abs(G) ** 2, axis=(1, 2)))
     return np.linalg.svd(G, compute_uv=False)[:, 0]
+
+
+class _Modal:
+    """``C (x I - A)^-1 B + D`` from the eigendecomposition, computed once (``ok``: well conditioned)."""
+
+    def __init__(self, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray) -> None:
+        self.lam, V = np.linalg.eig(A)
+        self.ok = bool(np.linalg.cond(V) <= _EIG_COND_LIMIT)
+        if self.ok:
+            self.cv = C @ V
+            self.vb = np.linalg.solve(V, B)
+            self.D = D
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, complex).reshape(-1)
+        return np.einsum("pi,wi,im->wpm", self.cv, 1.0 / (x[:, None] - self.lam[None, :]), self.vb) + self.D
+
+
+_REFINE_POINTS = 9  # samples per bracket and zoom step (the bracket shrinks 4-fold per step)
+_REFINE_XTOL = 1e-12  # relative width of a bracket at which the zoom stops
+_REFINE_VTOL = 1e-12  # ... or relative spread of its samples (the peak cannot be higher by more)
+_REFINE_WITHIN = 0.9  # local maxima refined: those at least this fraction of the largest one
+_EIG_COND_LIMIT = 1e8  # eigenvectors conditioned better than this: the modal formula is tried
+_MODAL_RTOL = 1e-9  # ... and kept when within this (times the peak) of LU at the probes
+_FAST_RTOL = 1e-3  # the fast grid is trusted to locate peaks when within this (times the peak) of LU
+_PROBE_EVERY = 32  # ... checked at the located peaks and at every this many grid points
+
+
+def _refine_peaks(
+    sigma: Callable[[np.ndarray], np.ndarray], lo: np.ndarray, hi: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Largest sampled value of ``sigma`` in each bracket ``[lo_k, hi_k]``, zooming in on it.
+
+    Every step samples each bracket at :data:`_REFINE_POINTS` equally spaced
+    frequencies (all brackets in one batch) and keeps the two intervals around
+    the best sample.  A bracket is done when it is narrower than
+    :data:`_REFINE_XTOL` times its upper end, or when its samples differ by
+    less than :data:`_REFINE_VTOL` of their largest (near a smooth maximum the
+    peak exceeds the best sample by less than that spread).  The values
+    returned are attained (sampled), so each is a lower bound of the peak in
+    its bracket.
+    """
+    lo, hi = np.array(lo, float), np.array(hi, float)
+    best_v = np.full(lo.size, -np.inf)
+    best_w = 0.5 * (lo + hi)
+    frac = np.linspace(0.0, 1.0, _REFINE_POINTS)
+    live = np.ones(lo.size, bool)
+    for _ in range(60):  # 4^20 > 1e12: the loop ends after at most about 20 steps
+        idx = np.nonzero(live)[0]
+        om = lo[idx, None] + (hi - lo)[idx, None] * frac[None, :]
+        with np.errstate(all="ignore"):
+            g = sigma(om.reshape(-1)).reshape(om.shape)
+        g = np.where(np.isfinite(g), g, -np.inf)
+        j = np.argmax(g, axis=1)
+        k = np.arange(idx.size)
+        gj = g[k, j]
+        better = gj > best_v[idx]
+        best_v[idx] = np.where(better, gj, best_v[idx])
+        best_w[idx] = np.where(better, om[k, j], best_w[idx])
+        step = (hi[idx] - lo[idx]) / (_REFINE_POINTS - 1)
+        lo[idx] = np.maximum(lo[idx], om[k, j] - step)
+        hi[idx] = np.minimum(hi[idx], om[k, j] + step)
+        flat = gj - np.min(g, axis=1) <= _REFINE_VTOL * np.abs(gj)
+        narrow = hi[idx] - lo[idx] <= _REFINE_XTOL * np.abs(hi[idx])
+        live[idx[flat | narrow]] = False
+        if not np.any(live):
+            break
+    return best_v, best_w
 
 
 def peak_gain_sweep(
@@ -153,9 +204,25 @@ def peak_gain_sweep(
     to a hundred times the fastest (continuous) or to the Nyquist frequency
     (discrete), with 41 extra points in ``omega_n (1 +- 6 zeta)`` around every
     pole of damping ``zeta < 0.5`` (a resonance of width ``2 zeta omega_n``
-    cannot fall between grid points).  The eight largest local maxima are then
-    refined by a bounded scalar search between their neighbours.  The value is
-    attained at the returned frequency, so it never exceeds the true norm.
+    cannot fall between grid points).  The value is attained at the returned
+    frequency, so it never exceeds the true norm.  Evaluation:
+
+    * well-conditioned eigenvectors (condition <= 1e8) whose modal formula
+      agrees with an LU solve to 1e-9 of the peak at the probe points (the
+      located peaks and every 32nd grid point): the grid and the refinement
+      use the eigendecomposition, computed once, and each of the eight
+      largest local maxima is refined by a bounded scalar search between its
+      neighbours (to 1e-12 relative in frequency);
+    * otherwise (ill-conditioned eigenvectors, e.g. a discrete loop with
+      clustered poles near ``z = 1``, or a pole a million times faster than
+      the others) every value that can be returned is an LU solve with the
+      original matrices (:func:`lpv_hinf.frequency.lu_response`); the fast
+      grid (modal or Schur form) only locates the peaks, and is replaced by LU
+      everywhere when it is off by more than 0.1 % of the peak at the probes.
+      Of the eight largest local maxima those within 10 % of the largest (a
+      grid point is within about 1 % of its resonance peak) are refined
+      together by a zoom (:func:`_refine_peaks`) until the samples of a
+      bracket agree to 1e-12.
 
     Parameters
     ----------
@@ -198,22 +265,55 @@ def peak_gain_sweep(
     def x_of(om: np.ndarray) -> np.ndarray:
         return np.exp(1j * om * dt) if discrete else 1j * om
 
+    def sigma_exact(om: np.ndarray) -> np.ndarray:
+        return _sigma_max(lu_response(A, B, C, D, x_of(om)))
+
+    def local_maxima(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        inner = np.nonzero((g[1:-1] >= g[:-2]) & (g[1:-1] >= g[2:]))[0] + 1
+        cand = inner[np.argsort(g[inner])[::-1][:8]]
+        return cand, np.unique(np.append(cand, int(np.argmax(g))))
+
+    modal = _Modal(A, B, C, D) if A.size else None
+    ev = modal if modal is not None and modal.ok else ResponseEvaluator(A, B, C, D)
     with np.errstate(all="ignore"):
-        g = _sigma_max_at(A, B, C, D, x_of(w))
+        g = _sigma_max(ev(x_of(w)))
     g = np.where(np.isfinite(g), g, 0.0)
-    best = int(np.argmax(g))
-    peak, wpk = float(g[best]), float(w[best])
-    inner = np.nonzero((g[1:-1] >= g[:-2]) & (g[1:-1] >= g[2:]))[0] + 1
-    cand = inner[np.argsort(g[inner])[::-1][:8]]
-    for i in cand:
-        a, b = float(w[i - 1]), float(w[i + 1])
+    cand, tops = local_maxima(g)
+    probe = np.unique(np.concatenate([tops, np.arange(0, w.size, _PROBE_EVERY)]))
+    with np.errstate(all="ignore"):
+        gp = sigma_exact(w[probe])
+    gp = np.where(np.isfinite(gp), gp, 0.0)
+    gap = float(np.max(np.abs(gp - g[probe]))) / max(float(np.max(gp)), 1e-300)
+    if ev is modal and gap <= _MODAL_RTOL:
+        # the eigendecomposition is as good as LU here: refine with it (one bounded scalar search each)
+        best = int(np.argmax(g))
+        peak, wpk = float(g[best]), float(w[best])
+        for i in cand:
+            a, b = float(w[i - 1]), float(w[i + 1])
 
-        def f(om: float) -> float:
-            return -float(_sigma_max_at(A, B, C, D, x_of(np.array([om])))[0])
+            def f(om: float) -> float:
+                return -float(_sigma_max(modal(x_of(np.array([om]))))[0])
 
-        r = minimize_scalar(f, bounds=(a, b), method="bounded", options={"xatol": 1e-12 * b})
-        if -r.fun > peak:
-            peak, wpk = float(-r.fun), float(r.x)
+            r = minimize_scalar(f, bounds=(a, b), method="bounded", options={"xatol": 1e-12 * b})
+            if -r.fun > peak:
+                peak, wpk = float(-r.fun), float(r.x)
+    else:
+        # every value by LU; the fast grid only locates the peaks, unless it is off by too much
+        ge = gp[np.searchsorted(probe, tops)]
+        if gap > _FAST_RTOL:
+            with np.errstate(all="ignore"):
+                g = sigma_exact(w)
+            g = np.where(np.isfinite(g), g, 0.0)
+            cand, tops = local_maxima(g)
+            ge = g[tops]
+        best = int(np.argmax(ge))
+        peak, wpk = float(ge[best]), float(w[tops[best]])
+        cand = cand[ge[np.searchsorted(tops, cand)] >= _REFINE_WITHIN * peak]
+        if cand.size:
+            vals, freqs = _refine_peaks(sigma_exact, w[cand - 1], w[cand + 1])
+            k = int(np.argmax(vals))
+            if vals[k] > peak:
+                peak, wpk = float(vals[k]), float(freqs[k])
     if not discrete and max_frequency is None and D.size:
         dinf = float(np.linalg.norm(D, 2))
         if dinf > peak:
