@@ -182,7 +182,9 @@ def _null(M: np.ndarray) -> np.ndarray:
 class _Stage1:
     """min gamma s.t. the two projected LMIs and the coupling LMI."""
 
-    def __init__(self, n: int, m1: int, m2: int, *, fixed_gamma: bool, bounded: bool) -> None:
+    def __init__(
+        self, n: int, m1: int, m2: int, *, fixed_gamma: bool, bounded: bool, coupled: bool = False
+    ) -> None:
         self.n, self.m1, self.m2, self.fixed = n, m1, m2, fixed_gamma
         self.R = cp.Variable((n, n), symmetric=True)
         self.S = cp.Variable((n, n), symmetric=True)
@@ -209,6 +211,10 @@ class _Stage1:
                 self.Phi2 @ cp.vec(self.S, order="F") + g * self.g2 + self.c2, (m2, m2), order="F"
             )
         I = np.eye(n)
+        # the coupling's off-diagonal block: I, or W = T1^-1 T2^-T in normalized variables
+        # (R = T1 R~ T1', S = T2 S~ T2', see _normalized_data)
+        self.W = cp.Parameter((n, n)) if coupled else None
+        Wc = self.W if coupled else I
         if fixed_gamma:
             # Back-off: at a fixed level above the optimum, the solution with
             # the largest common margin t on all three LMIs (a "centred"
@@ -226,7 +232,7 @@ class _Stage1:
             cons = [
                 L1 << -self.eps * np.eye(m1),
                 L2 << -self.eps * np.eye(m2),
-                cp.bmat([[self.R, I], [I, self.S]]) >> 0,
+                cp.bmat([[self.R, Wc], [Wc.T, self.S]]) >> 0,
             ]
             obj = cp.Minimize(self.gamma)
         if bounded:
@@ -252,10 +258,10 @@ class _Stage2:
 _CACHE: dict[tuple, Any] = {}
 
 
-def _stage1(n: int, m1: int, m2: int, fixed: bool, bounded: bool) -> _Stage1:
-    key = ("s1", n, m1, m2, fixed, bounded)
+def _stage1(n: int, m1: int, m2: int, fixed: bool, bounded: bool, coupled: bool = False) -> _Stage1:
+    key = ("s1", n, m1, m2, fixed, bounded, coupled)
     if key not in _CACHE:
-        _CACHE[key] = _Stage1(n, m1, m2, fixed_gamma=fixed, bounded=bounded)
+        _CACHE[key] = _Stage1(n, m1, m2, fixed_gamma=fixed, bounded=bounded, coupled=coupled)
     return _CACHE[key]
 
 
@@ -309,6 +315,55 @@ def _stage1_data(M: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     c2[_block_rows(m2, 0, kS, kS, nz)] = off2.ravel(order="F")
     c2[_block_rows(m2, kS, 0, nz, kS)] = off2.T.ravel(order="F")
     return {"Phi1": Phi1, "g1": g1, "c1": c1, "Phi2": Phi2, "g2": g2, "c2": c2, "m1": m1, "m2": m2}
+
+
+def _normalizing_factors(
+    R: np.ndarray, S: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``T, T1, T2, Sigma`` (diagonal) with ``R = T1 T1'`` and ``S = T2 T2'`` built from one balancing ``T``.
+
+    ``T`` (:func:`balancing_transform`) makes ``T^-1 R T^-T = T' S T = Sigma``;
+    ``T1 = T Sigma^1/2`` and ``T2 = T^-T Sigma^1/2``.  Near the optimum of the axis
+    plants ``Sigma`` spans five orders of magnitude, which no state similarity
+    can reduce (the eigenvalues of ``R S`` are ``Sigma^2``); the two-sided change of
+    variables ``R = T1 R~ T1'``, ``S = T2 S~ T2'`` puts both ``R~`` and ``S~`` near the
+    identity instead and moves the spread into the fixed coupling block
+    ``W = T1^-1 T2^-T = Sigma^-1``.
+    """
+    T = balancing_transform(R, S)
+    Ti = la.inv(T)
+    sig = np.maximum(np.diag(Ti @ (0.5 * (R + R.T)) @ Ti.T).copy(), 1e-300)
+    T1 = T * np.sqrt(sig)[None, :]
+    T2 = Ti.T * np.sqrt(sig)[None, :]
+    return T, T1, T2, sig
+
+
+def _normalized_data(
+    d: dict[str, Any], T1: np.ndarray, T2: np.ndarray, gamma0: float
+) -> tuple[dict[str, Any], np.ndarray]:
+    """Stage-1 data in the variables ``R~ = T1^-1 R T1^-T``, ``S~ = T2^-1 S T2^-T``.
+
+    Each projected LMI is also scaled by a diagonal congruence (which keeps its
+    inertia) that brings its diagonal at ``R~ = S~ = I``, ``gamma = gamma0`` to
+    magnitude one.  Returns the data and the coupling block ``W = T1^-1 T2^-T``.
+    """
+    n = T1.shape[0]
+    out = dict(d)
+    eye = np.eye(n).ravel(order="F")
+    for k, Tk in (("1", T1), ("2", T2)):
+        m = d["m" + k]
+        Phi = d["Phi" + k] @ np.kron(Tk, Tk)
+        g, c = d["g" + k], d["c" + k]
+        L0 = (Phi @ eye + c).reshape(m, m, order="F")
+        G0 = g.reshape(m, m, order="F")
+        dg = np.abs(np.diag(L0)) + abs(gamma0) * np.abs(np.diag(G0))
+        Dk = 1.0 / np.sqrt(np.maximum(dg, 1e-300 + 1e-12 * max(float(dg.max(initial=0.0)), 1e-300)))
+        K = np.kron(Dk, Dk)  # vec(D L D) = (D kron D) vec(L), D diagonal
+        out["Phi" + k] = K[:, None] * Phi
+        out["g" + k] = K * g
+        out["c" + k] = K * c
+    W = la.solve(T1, la.inv(T2).T)
+    return out, W
 
 
 def _solve(problem: cp.Problem, solver: str, options: dict[str, Any]) -> float:
@@ -574,6 +629,7 @@ def hinfsyn_lmi(
     solver_options: dict[str, Any] | None = None,
     balance: bool = True,
     rebalance: bool = True,
+    normalize: bool = True,
     coordinates: np.ndarray | None = None,
     eps: float = 1e-8,
     bound: float | None = None,
@@ -752,7 +808,18 @@ def hinfsyn_lmi(
             sdp_options.update(_clarabel_gamma_options())
         try:
             gamma_opt, R0, S0, Ms, sc, bound = _projected(
-                Ms, sc, M0, n, solver, sdp_options, eps, bound, rebalance, timings, polish=polish
+                Ms,
+                sc,
+                M0,
+                n,
+                solver,
+                sdp_options,
+                eps,
+                bound,
+                rebalance,
+                timings,
+                polish=polish,
+                normalize=normalize,
             )
         except InfeasibleError:
             # Clarabel (a sparse KKT solver) can fail where CVXOPT's normal-equation steps
@@ -764,7 +831,7 @@ def hinfsyn_lmi(
             solver, options = "CVXOPT", dict(_DEFAULT_OPTIONS["CVXOPT"])
             sdp_options = options
             gamma_opt, R0, S0, Ms, sc, bound = _projected(
-                Ms, sc, M0, n, solver, options, eps, bound, rebalance, timings
+                Ms, sc, M0, n, solver, options, eps, bound, rebalance, timings, normalize=normalize
             )
         # Levels are resolved down to a small fraction of the data's own scale: an optimum of
         # (numerically) zero, e.g. a one-block problem with perfect disturbance rejection,
@@ -949,6 +1016,7 @@ def lmi_gamma(
     rebalance: bool = True,
     eps: float = 1e-8,
     polish: bool = False,
+    normalize: bool = True,
 ) -> tuple[float, dict[str, float]]:
     """Only the optimum: ``gamma_opt`` from the projected LMIs (no controller).
 
@@ -969,7 +1037,18 @@ def lmi_gamma(
     Ms, sc = scale_plant(M0)
     t0 = time.perf_counter()
     g, *_ = _projected(
-        Ms, sc, M0, Ms["A"].shape[0], solver, options, eps, None, rebalance, timings, polish=polish
+        Ms,
+        sc,
+        M0,
+        Ms["A"].shape[0],
+        solver,
+        options,
+        eps,
+        None,
+        rebalance,
+        timings,
+        polish=polish,
+        normalize=normalize,
     )
     timings["total"] = time.perf_counter() - t0
     return float(g), timings
@@ -989,6 +1068,8 @@ def _set_stage1(
     prob.eps.value = eps
     if bound is not None:
         prob.bound.value = bound
+    if prob.W is not None:
+        prob.W.value = d["W"]
 
 
 #: Eigenvalue bound on ``R`` and ``S`` (scaled problem) of the second attempt of stage 1,
@@ -1001,19 +1082,44 @@ _RETRY_BOUND = 1e4
 _MARGIN_TOL = 1e-7
 
 
-def _projected(Ms, sc, M0, n, solver, options, eps, bound, rebalance, timings, polish=False):
-    """Stage 1: min gamma over the projected LMIs (optionally in rebalanced coordinates).
+#: Clarabel tolerances of the first stage-1 solve when a normalized solve follows: the first
+#: solve only supplies the variables' scale (``_normalizing_factors``), not the optimum.
+_COARSE_CLARABEL = {"tol_gap_abs": 1e-5, "tol_gap_rel": 1e-5, "tol_feas": 1e-6}
 
-    Returns ``(gamma_opt, R, S, Ms, sc, bound)``; ``bound`` is the eigenvalue bound
-    actually used (``_RETRY_BOUND`` when the unbounded problem was not solved).  With
-    ``polish``, one more solve by CVXOPT in the coordinates of the best solution (see
-    :func:`lmi_gamma`).
+
+def _projected(
+    Ms, sc, M0, n, solver, options, eps, bound, rebalance, timings, polish=False, normalize=True
+):
+    """Stage 1: min gamma over the projected LMIs (optionally re-solved in better variables).
+
+    Two routes after the first solve (TB01ID-balanced coordinates):
+
+    * ``normalize=True`` (default, Clarabel only): the first solve is coarse (Clarabel tolerances
+      :data:`_COARSE_CLARABEL`) and only gives the scale of ``R`` and ``S``; the optimum
+      comes from one solve in the normalized variables of :func:`_normalized_data`
+      (``R~``, ``S~`` near the identity, each LMI scaled to unit diagonal).  When that
+      solve fails, the route below runs instead.
+    * ``normalize=False``: the first solve at full tolerance, then the same problem in the
+      coordinates where ``R = S`` is diagonal (:func:`balancing_transform`).
+
+    Returns ``(gamma_opt, R, S, Ms, sc, bound)`` with ``R, S`` in the coordinates of the
+    returned plant ``Ms`` (where ``R = S`` diagonal after a re-solve); ``bound`` is the
+    eigenvalue bound actually used (``_RETRY_BOUND`` when the unbounded problem was not
+    solved).  With ``polish``, one more solve by CVXOPT in the coordinates of the best
+    solution (see :func:`lmi_gamma`).
     """
+    # normalized variables with Clarabel only: SCS's first-order steps do not resolve the
+    # spread coupling block (measured: 2 % below the optimum on Scherer et al.'s example 7)
+    normalize = bool(normalize and rebalance and n > 0 and solver == "CLARABEL")
 
-    def once(Mx, bnd, slv=solver, opts=options):
+    def once(Mx, bnd, slv=solver, opts=options, norm=None):
         t0 = time.perf_counter()
         d = _stage1_data(Mx)
-        prob = _stage1(n, d["m1"], d["m2"], False, bnd is not None)
+        coupled = norm is not None
+        if coupled:
+            d, W = _normalized_data(d, norm[1], norm[2], norm[3])
+            d["W"] = W
+        prob = _stage1(n, d["m1"], d["m2"], False, bnd is not None and not coupled, coupled)
         _set_stage1(prob, d, eps, bnd)
         timings["build"] += time.perf_counter() - t0
         try:
@@ -1022,30 +1128,59 @@ def _projected(Ms, sc, M0, n, solver, options, eps, bound, rebalance, timings, p
             return None
         if not _ok(prob.problem) or prob.gamma.value is None:
             return None
-        return float(prob.gamma.value), prob.R.value, prob.S.value
+        R, S = prob.R.value, prob.S.value
+        if coupled:  # back to the balanced coordinates T: R = Sigma^1/2 R~ Sigma^1/2, same for S
+            sq = np.sqrt(norm[4])
+            R, S = sq[:, None] * R * sq[None, :], sq[:, None] * S * sq[None, :]
+        return float(prob.gamma.value), R, S
 
-    first = once(Ms, bound)
-    if first is None and bound is None:
-        bound = _RETRY_BOUND
-        first = once(Ms, bound)
-    if first is None:
-        raise InfeasibleError(
-            f"H-infinity LMIs infeasible or unsolved ({solver}); "
-            "check that (A, B2) is stabilizable and (C2, A) detectable"
-        )
-    found = [(*first, Ms, sc)]
-    if rebalance and n > 0:
-        try:
-            T2 = balancing_transform(first[1], first[2])
-        except la.LinAlgError:
-            T2 = None
-        if T2 is not None and np.all(np.isfinite(T2)):
+    def first_solve(opts):
+        nonlocal bound
+        res = once(Ms, bound, opts=opts)
+        if res is None and bound is None:
+            bound = _RETRY_BOUND
+            res = once(Ms, bound, opts=opts)
+        if res is None:
+            raise InfeasibleError(
+                f"H-infinity LMIs infeasible or unsolved ({solver}); "
+                "check that (A, B2) is stabilizable and (C2, A) detectable"
+            )
+        return res
+
+    found = []
+    if normalize:
+        first = first_solve({**options, **_COARSE_CLARABEL})
+        second = None
+        if bound is None:
+            try:
+                T2, T1n, T2n, sig = _normalizing_factors(first[1], first[2])
+            except la.LinAlgError:
+                T2 = None
+            if T2 is not None and all(np.all(np.isfinite(x)) for x in (T2, T1n, T2n)):
+                second = once(Ms, bound, norm=(T2, T1n, T2n, first[0], sig))
+        if second is not None:
             Ms2, sc2 = scale_plant(M0, T=sc.T @ T2, w0=sc.w0)
-            second = once(Ms2, bound)
-            if second is not None:
+            if _stage1_margin(Ms2, second[1], second[2], second[0]) < -_MARGIN_TOL:
+                second = None  # not a solution to working precision (e.g. stalled below the optimum)
+            else:
                 found.append((*second, Ms2, sc2))
-    # The solves are the same problem in two coordinates; the solver can stop short of the
-    # optimum in either (measured: the rebalanced solve up to 3 % above the first on random
+        if second is None:
+            normalize = False  # the normalized solve did not work: the plain route below
+    if not normalize:
+        first = first_solve(options)
+        found = [(*first, Ms, sc)]
+        if rebalance and n > 0:
+            try:
+                T2 = balancing_transform(first[1], first[2])
+            except la.LinAlgError:
+                T2 = None
+            if T2 is not None and np.all(np.isfinite(T2)):
+                Ms2, sc2 = scale_plant(M0, T=sc.T @ T2, w0=sc.w0)
+                second = once(Ms2, bound)
+                if second is not None:
+                    found.append((*second, Ms2, sc2))
+    # The solves are the same problem in different variables; the solver can stop short of
+    # the optimum in either (measured: the rebalanced solve up to 3 % above the first on random
     # plants, and below it on the axis plants).  Keep the smallest level whose (R, S)
     # satisfies the LMIs to working precision; later solves win ties (better conditioned).
     # When neither does, the last solve is kept (the behaviour without this comparison).
