@@ -1087,9 +1087,7 @@ _MARGIN_TOL = 1e-7
 _COARSE_CLARABEL = {"tol_gap_abs": 1e-5, "tol_gap_rel": 1e-5, "tol_feas": 1e-6}
 
 
-def _projected(
-    Ms, sc, M0, n, solver, options, eps, bound, rebalance, timings, polish=False, normalize=True
-):
+def _projected(Ms, sc, M0, n, solver, options, eps, bound, rebalance, timings, polish=False, normalize=True):
     """Stage 1: min gamma over the projected LMIs (optionally re-solved in better variables).
 
     Two routes after the first solve (TB01ID-balanced coordinates):
