@@ -608,6 +608,10 @@ def _recover(
 #: fails the independent closed-loop check, the next larger back-off is tried.
 BACKOFF_LADDER: tuple[float, ...] = (0.01, 0.05, 0.15, 0.5, 1.0)
 
+#: Largest back-off at which :func:`hinfsyn_lmi` tries the coarse first solve's point as
+#: the centre before the centring SDP.
+_COARSE_CENTRE_MAX_BACKOFF = 0.05
+
 #: Default relative back-off of :func:`hinfsyn_lmi` (see its docstring).
 DEFAULT_BACKOFF = 0.01
 
@@ -804,6 +808,7 @@ def hinfsyn_lmi(
         # less solver time: benchmarks/lmi_reliability.py); the reconstruction SDP, a
         # fallback now, keeps the default factorization (see _clarabel_gamma_options).
         sdp_options = dict(options)
+        extra: dict[str, Any] = {}
         if solver == "CLARABEL" and not solver_options:
             sdp_options.update(_clarabel_gamma_options())
         try:
@@ -820,6 +825,7 @@ def hinfsyn_lmi(
                 timings,
                 polish=polish,
                 normalize=normalize,
+                extra=extra,
             )
         except InfeasibleError:
             # Clarabel (a sparse KKT solver) can fail where CVXOPT's normal-equation steps
@@ -833,6 +839,7 @@ def hinfsyn_lmi(
             gamma_opt, R0, S0, Ms, sc, bound = _projected(
                 Ms, sc, M0, n, solver, options, eps, bound, rebalance, timings, normalize=normalize
             )
+            extra.clear()
         # Levels are resolved down to a small fraction of the data's own scale: an optimum of
         # (numerically) zero, e.g. a one-block problem with perfect disturbance rejection,
         # is backed off in absolute terms.
@@ -889,9 +896,22 @@ def hinfsyn_lmi(
             if b > 0 and centring == "auto" and "explicit" in methods:
                 # cheap centre first: the optimum's (R, S) scaled up by half the back-off, kept
                 # only when it satisfies the three LMIs strictly at the level (no SDP)
-                Rs, Ss = (1.0 + 0.5 * b) * R0, (1.0 + 0.5 * b) * S0
-                if _stage1_margin(Ms, Rs, Ss, level) > 0:
-                    accepted = try_pair(Rs, Ss, level, b, ("explicit",), "scaled")
+                # After the normalized solve its optimum sits on the singular face of the LMIs,
+                # and its scaled copy gives controllers with poles ~100 times faster than the
+                # SDP centre's (Skogestad-Postlethwaite ex. 2.11: 9e4 against 5e2 rad/s); the
+                # coarse first solve's interior point (about 1e-3 above the optimum) is the
+                # cheap centre then, for small back-offs only (it is no centre of a far level).
+                cands = []
+                if "coarse" in extra:
+                    if b <= _COARSE_CENTRE_MAX_BACKOFF and extra["coarse"][0] < level:
+                        cands.append((extra["coarse"][1], extra["coarse"][2], "coarse"))
+                else:
+                    cands.append(((1.0 + 0.5 * b) * R0, (1.0 + 0.5 * b) * S0, "scaled"))
+                for Rs, Ss, ctag in cands:
+                    if _stage1_margin(Ms, Rs, Ss, level) > 0:
+                        accepted = try_pair(Rs, Ss, level, b, ("explicit",), ctag)
+                    if accepted:
+                        break
                 if accepted:
                     break
             R, S = R0, S0
@@ -1084,10 +1104,15 @@ _MARGIN_TOL = 1e-7
 
 #: Clarabel tolerances of the first stage-1 solve when a normalized solve follows: the first
 #: solve only supplies the variables' scale (``_normalizing_factors``), not the optimum.
-_COARSE_CLARABEL = {"tol_gap_abs": 1e-5, "tol_gap_rel": 1e-5, "tol_feas": 1e-6}
+#: Measured on the axis plants (benchmarks/lmi_accuracy.py): 1e-3 needs 10-18 iterations
+#: instead of 40-55 and the normalized solve after it as many as after a 1e-5 start;
+#: 1e-2 saves 3-5 more there but costs up to 15 more in the normalized solve.
+_COARSE_CLARABEL = {"tol_gap_abs": 1e-3, "tol_gap_rel": 1e-3, "tol_feas": 1e-4}
 
 
-def _projected(Ms, sc, M0, n, solver, options, eps, bound, rebalance, timings, polish=False, normalize=True):
+def _projected(
+    Ms, sc, M0, n, solver, options, eps, bound, rebalance, timings, polish=False, normalize=True, extra=None
+):
     """Stage 1: min gamma over the projected LMIs (optionally re-solved in better variables).
 
     Two routes after the first solve (TB01ID-balanced coordinates):
@@ -1104,7 +1129,10 @@ def _projected(Ms, sc, M0, n, solver, options, eps, bound, rebalance, timings, p
     returned plant ``Ms`` (where ``R = S`` diagonal after a re-solve); ``bound`` is the
     eigenvalue bound actually used (``_RETRY_BOUND`` when the unbounded problem was not
     solved).  With ``polish``, one more solve by CVXOPT in the coordinates of the best
-    solution (see :func:`lmi_gamma`).
+    solution (see :func:`lmi_gamma`).  When the normalized solve is kept and ``extra`` is a
+    dict, ``extra["coarse"]`` receives ``(gamma, R, S)`` of the coarse first solve in the
+    returned coordinates: an interior point about 1e-3 above the optimum, a well-conditioned
+    centre for a backed-off level.
     """
     # normalized variables with Clarabel only: SCS's first-order steps do not resolve the
     # spread coupling block (measured: 2 % below the optimum on Scherer et al.'s example 7)
@@ -1162,6 +1190,9 @@ def _projected(Ms, sc, M0, n, solver, options, eps, bound, rebalance, timings, p
                 second = None  # not a solution to working precision (e.g. stalled below the optimum)
             else:
                 found.append((*second, Ms2, sc2))
+                if extra is not None:
+                    Ti = la.inv(T2)
+                    extra["coarse"] = (first[0], Ti @ first[1] @ Ti.T, T2.T @ first[2] @ T2)
         if second is None:
             normalize = False  # the normalized solve did not work: the plain route below
     if not normalize:
@@ -1185,13 +1216,13 @@ def _projected(Ms, sc, M0, n, solver, options, eps, bound, rebalance, timings, p
     ok = [f for f in found if _stage1_margin(f[3], f[1], f[2], f[0]) >= -_MARGIN_TOL]
     best = min(ok, key=lambda f: f[0] * (1.0 - 1e-9 * found.index(f))) if ok else found[-1]
     if polish and solver != "CVXOPT" and "CVXOPT" in cp.installed_solvers():
-        extra = once(best[3], bound, "CVXOPT", dict(_DEFAULT_OPTIONS["CVXOPT"]))
+        polished = once(best[3], bound, "CVXOPT", dict(_DEFAULT_OPTIONS["CVXOPT"]))
         if (
-            extra is not None
-            and extra[0] < best[0]
-            and _stage1_margin(best[3], extra[1], extra[2], extra[0]) >= -_MARGIN_TOL
+            polished is not None
+            and polished[0] < best[0]
+            and _stage1_margin(best[3], polished[1], polished[2], polished[0]) >= -_MARGIN_TOL
         ):
-            best = (*extra, best[3], best[4])
+            best = (*polished, best[3], best[4])
     return (*best, bound)
 
 
