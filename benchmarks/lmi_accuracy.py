@@ -8,21 +8,20 @@ Usage::
 For three grid points (first, middle, last) of ``grids/paper_axis.toml``,
 ``grids/stiff_axis.toml`` and ``grids/arm6_axis1.toml`` it builds the velocity and
 position generalized plants exactly as the design workflow does (``benchmarks/run.py``'s
-``loop_plants``, after ``minreal``) and reports, for the stage-1 SDP (min gamma over the
-projected LMIs, Clarabel):
+``loop_plants``, after ``minreal``) and reports:
 
-* the solver status and ``gamma_opt / gamma_riccati - 1`` in the first coordinates
-  (TB01ID balancing) and after each of two rebalancing steps (coordinates where ``R = S``
-  diagonal);
-* the same with tight Clarabel tolerances (gap and feasibility 1e-11, 400 iterations);
-* whether the centred fixed-level problem is feasible (margin ``t > 0``) at
-  ``gamma_riccati (1 + 1e-3)`` -- i.e. whether the LMIs can certify a level within 0.1 %;
-* ``lmi_gamma`` as the workflow calls it, and with ``polish=True`` (one more stage-1 solve
-  by CVXOPT in the best coordinates): deviation and wall time.
+* ``riccati``: :func:`lpv_hinf.synthesis.riccati.hinfsyn_riccati` (SB10FD bisection to
+  1e-7; a level is accepted when SB10FD's controller stabilises the plant and its
+  independently computed closed-loop norm is at most the level);
+* ``achieved``: the smallest closed-loop norm (AB13DD) of a stabilising SB10FD controller
+  at the levels ``riccati (1 + k 1e-4)``, ``k = -30 .. 0`` -- an upper bound on the optimum
+  proved by a controller.  Where SB10FD's controller has a norm pinned at its level, the
+  bisection rejects levels by rounding and ``achieved`` lies below ``riccati``;
+* ``lmi_gamma`` by the route before the normalized variables (``normalize=False``) and by
+  the default: ``gamma_opt / riccati - 1``, the Clarabel statuses and iterations of its
+  stage-1 solves, wall time.
 
-The reference is :func:`lpv_hinf.synthesis.riccati.hinfsyn_riccati` (SB10FD bisection to
-1e-7, every accepted level checked by an independent closed-loop norm).  Writes
-``DIR/lmi_accuracy.json`` and prints a Markdown table.
+Writes ``DIR/lmi_accuracy.json`` and prints a Markdown table.
 """
 
 from __future__ import annotations
@@ -41,60 +40,36 @@ from pathlib import Path  # noqa: E402
 
 import control  # noqa: E402
 import numpy as np  # noqa: E402
+import slycot  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import run  # noqa: E402  (loop_plants: the workflow's generalized plants)
 
+from lpv_hinf.analysis.norms import hinf_norm, is_stable  # noqa: E402
 from lpv_hinf.synthesis import lmi  # noqa: E402
-from lpv_hinf.synthesis.genplant import partition  # noqa: E402
 from lpv_hinf.synthesis.hinf import minimal_plant  # noqa: E402
 from lpv_hinf.synthesis.riccati import hinfsyn_riccati, riccati_assumptions  # noqa: E402
-from lpv_hinf.synthesis.scaling import balancing_transform, scale_plant  # noqa: E402
 from lpv_hinf.workflow.gridfile import grid_points, load_grid_file  # noqa: E402
 
 warnings.filterwarnings("ignore")
 
-TIGHT = {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11, "max_iter": 400}
+ROUTES = {"before": {"normalize": False}, "after": {}}
 
 
-def stage1_path(P: control.StateSpace, ny: int, nu: int, ref: float, options: dict) -> list[dict]:
-    """Status and relative gap to ``ref`` of stage 1 in the first and two rebalanced coordinates."""
-    M0 = {k: v for k, v in partition(P, ny, nu).items() if k != "D22"}
-    Ms, sc = scale_plant(M0)
-    n = Ms["A"].shape[0]
-    out = []
-    for step in range(3):
-        d = lmi._stage1_data(Ms)
-        prob = lmi._stage1(n, d["m1"], d["m2"], False, False)
-        lmi._set_stage1(prob, d, 1e-8, None)
-        t0 = time.perf_counter()
+def achieved_norm(P: control.StateSpace, ny: int, nu: int, ref: float) -> float:
+    """Smallest AB13DD norm of a stabilising SB10FD controller at ``ref (1 + k 1e-4)``, k = -30..0."""
+    A, B, C, D = (np.asarray(m, float) for m in (P.A, P.B, P.C, P.D))
+    best = np.inf
+    for k in range(-30, 1):
+        g = ref * (1 + k * 1e-4)
         try:
-            lmi._solve(prob.problem, "CLARABEL", options)
-        except lmi.SolverError as exc:
-            out.append({"step": step, "status": f"failed: {exc}"})
-            break
-        dt = time.perf_counter() - t0
-        g = prob.gamma.value
-        out.append(
-            {
-                "step": step,
-                "status": prob.problem.status,
-                "rel_gap": None if g is None else float(g / ref - 1.0),
-                "time": dt,
-                "R": prob.R.value,
-                "S": prob.S.value,
-                "Ms": Ms,
-            }
-        )
-        if g is None:
-            break
-        try:
-            T2 = balancing_transform(prob.R.value, prob.S.value)
-        except np.linalg.LinAlgError:
-            out[-1]["status"] += " (R not positive definite: no rebalancing)"
-            break
-        Ms, sc = scale_plant(M0, T=sc.T @ T2, w0=sc.w0)
-    return out
+            AK, BK, CK, DK, _ = slycot.sb10fd(A.shape[0], B.shape[1], C.shape[0], nu, ny, g, A, B, C, D)
+        except (slycot.exceptions.SlycotError, ValueError, ArithmeticError):
+            continue
+        CL = P.lft(control.ss(AK, BK, CK, DK), nu, ny)
+        if is_stable(CL):
+            best = min(best, hinf_norm(CL)[0])
+    return float(best)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -102,73 +77,74 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/lmi_accuracy"))
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
+    solves: list[dict] = []
+    real_solve = lmi._solve
+
+    def logged(problem, solver, options):
+        dt = real_solve(problem, solver, options)
+        solves.append({"status": problem.status, "iterations": problem.solver_stats.num_iters})
+        return dt
+
     rows = []
-    for gname in ("paper_axis", "stiff_axis", "arm6_axis1"):
-        grid = load_grid_file(run.ROOT / "grids" / f"{gname}.toml")
-        pts = dict(grid_points(grid))
-        keys = sorted(pts)
-        for idx in (keys[0], keys[len(keys) // 2], keys[-1]):
-            gps, why = run.loop_plants(pts[idx], run.DesignOptions())
-            if why:
-                rows.append({"case": f"{gname}{list(idx)}", "failure": why})
-            for loop, gp in zip(("velocity", "position"), gps):
-                P = minimal_plant(gp.sys)
-                if riccati_assumptions(P, gp.ny, gp.nu):
-                    continue
-                ref = hinfsyn_riccati(P, gp.ny, gp.nu, rtol=1e-7).gamma
-                row = {"case": f"{gname}{list(idx)} {loop}", "order": int(P.nstates), "riccati": ref}
-                path = stage1_path(P, gp.ny, gp.nu, ref, {})
-                row["default"] = [{k: v for k, v in p.items() if k not in ("R", "S", "Ms")} for p in path]
-                tight = stage1_path(P, gp.ny, gp.nu, ref, TIGHT)
-                row["tight"] = [{k: v for k, v in p.items() if k not in ("R", "S", "Ms")} for p in tight]
-                for label, pol in (("lmi_gamma", False), ("lmi_gamma_polish", True)):
-                    t0 = time.perf_counter()
-                    g, _ = lmi.lmi_gamma(P, gp.ny, gp.nu, polish=pol)
-                    row[label] = {"rel_gap": float(g / ref - 1.0), "time": time.perf_counter() - t0}
-                best = path[1] if len(path) > 1 and "R" in path[1] else path[0]
-                if "R" in best:
-                    info: dict = {}
-                    n = best["Ms"]["A"].shape[0]
-                    tm = {"build": 0.0, "solve": 0.0, "reconstruct": 0.0}
-                    _, _, ok = lmi._well_conditioned(
-                        best["Ms"],
-                        n,
-                        ref * (1 + 1e-3),
-                        best["R"],
-                        best["S"],
-                        "CLARABEL",
-                        {},
-                        1e-8,
-                        None,
-                        tm,
-                        info,
+    t_all = time.perf_counter()
+    with run.patched(lmi, "_solve", logged):
+        for gname in ("paper_axis", "stiff_axis", "arm6_axis1"):
+            grid = load_grid_file(run.ROOT / "grids" / f"{gname}.toml")
+            pts = dict(grid_points(grid))
+            keys = sorted(pts)
+            for idx in (keys[0], keys[len(keys) // 2], keys[-1]):
+                gps, why = run.loop_plants(pts[idx], run.DesignOptions())
+                if why:
+                    rows.append({"case": f"{gname}{list(idx)}", "failure": why})
+                for loop, gp in zip(("velocity", "position"), gps):
+                    P = minimal_plant(gp.sys)
+                    if riccati_assumptions(P, gp.ny, gp.nu):
+                        continue
+                    ref = hinfsyn_riccati(P, gp.ny, gp.nu, rtol=1e-7).gamma
+                    row = {"case": f"{gname}{list(idx)} {loop}", "order": int(P.nstates), "riccati": ref}
+                    row["achieved"] = achieved_norm(P, gp.ny, gp.nu, ref)
+                    for route, kw in ROUTES.items():
+                        solves.clear()
+                        t0 = time.perf_counter()
+                        g, _ = lmi.lmi_gamma(P, gp.ny, gp.nu, **kw)
+                        row[route] = {
+                            "gamma_opt": g,
+                            "rel_dev": float(g / ref - 1.0),
+                            "time": time.perf_counter() - t0,
+                            "solves": list(solves),
+                        }
+                    rows.append(row)
+                    print(
+                        row["case"],
+                        row["order"],
+                        f"achieved {row['achieved'] / ref - 1:+.1e}",
+                        {r: f"{row[r]['rel_dev']:+.1e}" for r in ROUTES},
+                        flush=True,
                     )
-                    row["centred_feasible_at_1e-3"] = bool(ok)
-                rows.append(row)
-                print(row["case"], row["order"], [p.get("status") for p in row["default"]], flush=True)
-    (args.out / "lmi_accuracy.json").write_text(json.dumps(rows, indent=1))
+    wall = time.perf_counter() - t_all
+    (args.out / "lmi_accuracy.json").write_text(json.dumps({"wall_time": wall, "rows": rows}, indent=1))
+
+    def fmt(r):
+        return "; ".join(f"{s['status']} ({s['iterations']})" for s in r["solves"])
+
+    stamp = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     lines = [
-        "| plant | order | stage 1: status, gamma_opt/riccati - 1 (first, rebalanced, rebalanced twice) "
-        "| same, tight tolerances | centred problem feasible at riccati (1 + 1e-3) "
-        "| lmi_gamma: gamma_opt/riccati - 1, time | lmi_gamma(polish=True) |",
-        "|---|---|---|---|---|---|---|",
+        f"Command: `python benchmarks/lmi_accuracy.py`, {stamp}, "
+        f"{wall:.0f} s on a shared 2-core machine (times: same run, other jobs running).",
+        "",
+        "| plant | order | achieved / riccati - 1 | before: gamma_opt / riccati - 1 | statuses (iterations) "
+        "| time [s] | after: gamma_opt / riccati - 1 | statuses (iterations) | time [s] |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         if "failure" in r:
-            lines.append(f"| {r['case']} | | design failed: {r['failure']} | | |")
+            lines.append(f"| {r['case']} | | design failed: {r['failure']} | | | | | | |")
             continue
-
-        def fmt(path):
-            return "; ".join(
-                f"{p['status']} {p['rel_gap']:+.1e}" if p.get("rel_gap") is not None else p["status"]
-                for p in path
-            )
-
+        b, a = r["before"], r["after"]
         lines.append(
-            f"| {r['case']} | {r['order']} | {fmt(r['default'])} | {fmt(r['tight'])} | "
-            f"{r.get('centred_feasible_at_1e-3')} | "
-            f"{r['lmi_gamma']['rel_gap']:+.1e}, {r['lmi_gamma']['time']:.2f} s | "
-            f"{r['lmi_gamma_polish']['rel_gap']:+.1e}, {r['lmi_gamma_polish']['time']:.2f} s |"
+            f"| {r['case']} | {r['order']} | {r['achieved'] / r['riccati'] - 1:+.1e} | "
+            f"{b['rel_dev']:+.1e} | {fmt(b)} | {b['time']:.2f} | "
+            f"{a['rel_dev']:+.1e} | {fmt(a)} | {a['time']:.2f} |"
         )
     text = "\n".join(lines) + "\n"
     (args.out / "lmi_accuracy.md").write_text(text)

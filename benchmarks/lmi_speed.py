@@ -1,24 +1,25 @@
 #!/usr/bin/env python
-"""Time of one ``hinfsyn_lmi`` call on the axis plants, before and after issue 14, in one run.
+"""Time of a schedule grid point, of ``lmi_gamma`` and of ``hinfsyn_lmi``, before and after, in one run.
 
 Usage::
 
     python benchmarks/lmi_speed.py [--repeats N] [--out DIR]
 
-Plants: the velocity and position generalized plants of three grid points (first, middle,
-last) of ``grids/paper_axis.toml``, as the design workflow builds them (``run.loop_plants``,
-after ``minreal``), and the published cases of ``tests/data/external``.  Variants, each
-called ``N`` times per plant (median reported):
+"before" is the stage-1 route of main before the normalized variables
+(``normalize=False``: a full-tolerance first solve, then the same problem in the coordinates
+where ``R = S`` is diagonal); "after" the defaults (a coarse first solve, then one solve in
+normalized variables).  Both run interleaved in this process, ``N`` times each (medians).
 
-* ``before``: ``backoff=0, fallback=False, reconstruction="lmi"`` with Clarabel's default
-  (QDLDL) factorization -- the route before this change: two stage-1 SDPs, the controller
-  from the reconstruction SDP at the optimum;
-* ``after, SDP centre``: the default route but with the centring SDP at every level
-  (``centring="sdp"``): two stage-1 SDPs, one centring SDP, explicit reconstruction;
-* ``after``: the defaults (cheap scaled centre first, faer factorization).
+1. Grid points (first, centre, last of ``grids/paper_axis.toml``): ``design_point`` as a
+   schedule worker runs it (warm: one untimed call first), with ``lmi_gamma`` switched
+   between the two routes; the checked SB10FD bisection (``hinfsyn_riccati``, ``rtol=1e-6``
+   as ``synthesize`` calls it) of the same two plants; ``gamma_opt`` of both loops.
+2. ``lmi_gamma`` on the velocity and position plants of those points: wall time, Clarabel
+   iterations and solver time per stage-1 solve, KKT size of the solves.
+3. ``hinfsyn_lmi`` (defaults otherwise) on the same plants and the published cases of
+   ``tests/data/external``.
 
-Also the checked SB10FD bisection of the same plant where its assumptions hold.  The
-machine may be shared: read the ratios (same run), not the absolute times.
+The machine may be shared: read the ratios (same run), not the absolute times.
 """
 
 from __future__ import annotations
@@ -29,48 +30,123 @@ for _k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_k] = "1"
 
 import argparse  # noqa: E402
+import functools  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
 from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
 
 import control  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import run  # noqa: E402  (loop_plants: the workflow's generalized plants)
+import run  # noqa: E402  (loop_plants, point_job, patched: the workflow's plants and jobs)
 
 from lpv_hinf.errors import LpvHinfError  # noqa: E402
+from lpv_hinf.synthesis import hinf as hinf_mod  # noqa: E402
+from lpv_hinf.synthesis import lmi  # noqa: E402
 from lpv_hinf.synthesis.hinf import minimal_plant  # noqa: E402
-from lpv_hinf.synthesis.lmi import hinfsyn_lmi  # noqa: E402
 from lpv_hinf.synthesis.riccati import hinfsyn_riccati, riccati_assumptions  # noqa: E402
+from lpv_hinf.workflow.family import design_point, family_options  # noqa: E402
 from lpv_hinf.workflow.gridfile import grid_points, load_grid_file  # noqa: E402
 
 warnings.filterwarnings("ignore")
 
-VARIANTS = {
-    "before": {
-        "backoff": 0.0,
-        "fallback": False,
-        "reconstruction": "lmi",
-        "solver_options": {"direct_solve_method": "qdldl"},
-    },
-    "after, SDP centre": {"centring": "sdp"},
-    "after": {},
-}
+ROUTES = {"before": {"normalize": False}, "after": {}}
 
 
-def plants() -> list[tuple[str, control.StateSpace, int, int]]:
-    out = []
+class SolveLog:
+    """Clarabel iterations, solver time and KKT size of every stage-1 solve (wraps ``lmi._solve``)."""
+
+    def __init__(self) -> None:
+        self.records: list[dict[str, Any]] = []
+        self.kkt = False  # also record the KKT size (recompiles the problem: not in a timed call)
+        self._real = lmi._solve
+
+    def __call__(self, problem, solver, options):
+        dt = self._real(problem, solver, options)
+        st = problem.solver_stats
+        rec = {"status": problem.status, "iterations": st.num_iters, "solver_s": st.solve_time, "wall_s": dt}
+        if self.kkt and solver == "CLARABEL":
+            A = problem.get_problem_data(solver)[0]["A"]
+            rec["kkt"] = {"variables": int(A.shape[1]), "constraints": int(A.shape[0]), "nnz_A": int(A.nnz)}
+        self.records.append(rec)
+        return dt
+
+
+def grid_rows(repeats: int) -> tuple[list[dict], list[tuple[str, control.StateSpace, int, int]]]:
     grid = load_grid_file(run.ROOT / "grids" / "paper_axis.toml")
     pts = dict(grid_points(grid))
     keys = sorted(pts)
+    rows, plants = [], []
     for idx in (keys[0], keys[len(keys) // 2], keys[-1]):
-        gps, _ = run.loop_plants(pts[idx], run.DesignOptions())
-        for loop, gp in zip(("velocity", "position"), gps):
-            out.append((f"paper_axis{list(idx)} {loop}", minimal_plant(gp.sys), gp.ny, gp.nu))
+        job = run.point_job(grid, idx)
+        gps, _ = run.loop_plants(pts[idx], family_options(grid))
+        Ps = [(loop, minimal_plant(gp.sys), gp.ny, gp.nu) for loop, gp in zip(("velocity", "position"), gps)]
+        plants += [(f"paper_axis{list(idx)} {loop}", P, ny, nu) for loop, P, ny, nu in Ps]
+        row: dict[str, Any] = {"point": list(idx)}
+        times: dict[str, list[float]] = {r: [] for r in ROUTES}
+        ric: list[float] = []
+        for k in range(repeats + 1):  # the first round warms up (imports, compiled problems)
+            for route, kw in ROUTES.items():
+                with run.patched(hinf_mod, "lmi_gamma", functools.partial(lmi.lmi_gamma, **kw)):
+                    t0 = time.perf_counter()
+                    res = design_point(job)
+                    dt = time.perf_counter() - t0
+                if k:
+                    times[route].append(dt)
+                row[f"{route} ok"] = res.ok
+                for loop in ("velocity", "position"):
+                    row[f"{route} {loop} gamma_opt"] = res.scalars.get(f"{loop}/gamma_opt")
+            t0 = time.perf_counter()
+            for _, P, ny, nu in Ps:
+                hinfsyn_riccati(P, ny, nu, rtol=1e-6)
+            if k:
+                ric.append(time.perf_counter() - t0)
+        for route in ROUTES:
+            row[route] = float(np.median(times[route]))
+        row["riccati both loops"] = float(np.median(ric))
+        rows.append(row)
+        print(
+            "grid point",
+            {k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()},
+            flush=True,
+        )
+    return rows, plants
+
+
+def lmi_gamma_rows(plants, repeats: int) -> list[dict]:
+    rows = []
+    log = SolveLog()
+    with run.patched(lmi, "_solve", log):
+        for name, P, ny, nu in plants:
+            row: dict[str, Any] = {"plant": name, "order": int(P.nstates)}
+            ref = None if riccati_assumptions(P, ny, nu) else hinfsyn_riccati(P, ny, nu, rtol=1e-7).gamma
+            for route, kw in ROUTES.items():
+                times = []
+                for _ in range(repeats):
+                    log.records.clear()
+                    t0 = time.perf_counter()
+                    g, _ = lmi.lmi_gamma(P, ny, nu, **kw)
+                    times.append(time.perf_counter() - t0)
+                row[route] = float(np.median(times))
+                row[f"{route} solves"] = [dict(r) for r in log.records]
+                row[f"{route} rel_dev"] = None if ref is None else float(g / ref - 1.0)
+                log.records.clear()
+                log.kkt = True
+                lmi.lmi_gamma(P, ny, nu, **kw)  # untimed: the KKT size of each solve
+                log.kkt = False
+                row[f"{route} kkt"] = [r.get("kkt") for r in log.records]
+            rows.append(row)
+            print(name, row["before"], row["after"], row["before rel_dev"], row["after rel_dev"], flush=True)
+    return rows
+
+
+def hinfsyn_rows(plants, repeats: int) -> list[dict]:
     ext = run.ROOT / "tests" / "data" / "external"
+    cases = list(plants)
     for name, key, ny, nu in [
         ("slicot_sb10fd.json", None, 2, 2),
         ("sgc97_ex7_h2_hinf.json", "hinf_plant", 1, 1),
@@ -79,8 +155,99 @@ def plants() -> list[tuple[str, control.StateSpace, int, int]]:
         d = json.loads((ext / name).read_text())
         if key:
             d = d[key]
-        out.append((name.split(".")[0], control.ss(*[np.array(d[k], float) for k in "ABCD"]), ny, nu))
-    return out
+        cases.append((name.split(".")[0], control.ss(*[np.array(d[k], float) for k in "ABCD"]), ny, nu))
+    rows = []
+    for name, P, ny, nu in cases:
+        row: dict[str, Any] = {"plant": name, "order": int(P.nstates)}
+        for route, kw in ROUTES.items():
+            times, status = [], "ok"
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                try:
+                    r = hinfsyn_lmi_call(P, ny, nu, kw)
+                    row[f"{route} gamma_opt"] = r.gamma_opt
+                    row[f"{route} max_controller_pole"] = r.info["max_controller_pole"]
+                except LpvHinfError as exc:
+                    status = f"raised: {exc}"
+                times.append(time.perf_counter() - t0)
+            row[route] = float(np.median(times))
+            row[f"{route} status"] = status
+        if not riccati_assumptions(P, ny, nu):
+            times = []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                hinfsyn_riccati(P, ny, nu)
+                times.append(time.perf_counter() - t0)
+            row["riccati"] = float(np.median(times))
+        rows.append(row)
+        print(name, {k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}, flush=True)
+    return rows
+
+
+def hinfsyn_lmi_call(P, ny, nu, kw):
+    return lmi.hinfsyn_lmi(P, ny, nu, **kw)
+
+
+def _iters(solves: list[dict]) -> str:
+    return " + ".join(f"{s['iterations']}" for s in solves)
+
+
+def markdown(grid: list[dict], gam: list[dict], hs: list[dict]) -> str:
+    L = [
+        "## Grid points (design_point, paper axis)",
+        "",
+        "| point | before [s] | after [s] | after / before | checked Riccati, both loops [s] | "
+        "after / Riccati | gamma_opt change velocity, position |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in grid:
+        dv = r["after velocity gamma_opt"] / r["before velocity gamma_opt"] - 1
+        dp = r["after position gamma_opt"] / r["before position gamma_opt"] - 1
+        L.append(
+            f"| {r['point']} | {r['before']:.2f} | {r['after']:.2f} | {r['after'] / r['before']:.2f} | "
+            f"{r['riccati both loops']:.3f} | {r['after'] / r['riccati both loops']:.1f} | "
+            f"{dv:+.1e}, {dp:+.1e} |"
+        )
+    L += [
+        "",
+        "## lmi_gamma",
+        "",
+        "| plant | order | before [s] | after [s] | iterations before | iterations after | "
+        "ms per iteration (after) | KKT (after): variables x constraints | "
+        "gamma_opt / Riccati - 1, before | after | statuses after |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in gam:
+        sa = r["after solves"]
+        it = sum(s["iterations"] for s in sa)
+        ms = 1e3 * sum(s["solver_s"] for s in sa) / max(it, 1)
+        kkt = r["after kkt"][-1] or {}
+        dev = [("" if r[f"{v} rel_dev"] is None else f"{r[f'{v} rel_dev']:+.1e}") for v in ROUTES]
+        L.append(
+            f"| {r['plant']} | {r['order']} | {r['before']:.3f} | {r['after']:.3f} | "
+            f"{_iters(r['before solves'])} | {_iters(sa)} | {ms:.1f} | "
+            f"{kkt.get('variables')} x {kkt.get('constraints')} | {dev[0]} | {dev[1]} | "
+            f"{', '.join(s['status'] for s in sa)} |"
+        )
+    L += [
+        "",
+        "## hinfsyn_lmi (defaults otherwise)",
+        "",
+        "| plant | order | before [s] | after [s] | after / before | after / Riccati bisection | "
+        "largest controller pole before, after [rad/s] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in hs:
+        ric = r.get("riccati")
+        flag = {v: ("" if r[f"{v} status"] == "ok" else " (raised)") for v in ROUTES}
+        vs_ric = "" if ric is None else f"{r['after'] / ric:.1f}"
+        poles = [r.get(f"{v} max_controller_pole", float("nan")) for v in ROUTES]
+        L.append(
+            f"| {r['plant']} | {r['order']} | {r['before']:.3f}{flag['before']} | "
+            f"{r['after']:.3f}{flag['after']} | {r['after'] / r['before']:.2f} | {vs_ric} | "
+            f"{poles[0]:.3g}, {poles[1]:.3g} |"
+        )
+    return "\n".join(L) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -89,49 +256,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/lmi_speed"))
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    rows = []
-    for name, P, ny, nu in plants():
-        row: dict = {"plant": name, "order": int(P.nstates)}
-        for v, kw in VARIANTS.items():
-            times, status = [], "ok"
-            for _ in range(args.repeats):
-                t0 = time.perf_counter()
-                try:
-                    r = hinfsyn_lmi(P, ny, nu, **kw)
-                    row[f"{v} gamma/gamma_opt"] = r.gamma / r.gamma_opt
-                except LpvHinfError as exc:
-                    status = f"raised: {exc}"
-                times.append(time.perf_counter() - t0)
-            row[v] = float(np.median(times))
-            row[f"{v} status"] = status
-        if not riccati_assumptions(P, ny, nu):
-            times = []
-            for _ in range(args.repeats):
-                t0 = time.perf_counter()
-                hinfsyn_riccati(P, ny, nu)
-                times.append(time.perf_counter() - t0)
-            row["riccati"] = float(np.median(times))
-        rows.append(row)
-        print(name, {k: (round(v, 3) if isinstance(v, float) else v) for k, v in row.items()}, flush=True)
-    lines = [
-        "| plant | order | before [s] | after, SDP centre [s] | after [s] | after / before | "
-        "after / Riccati bisection |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        ric = r.get("riccati")
-        flag = "" if r["before status"] == "ok" else " (raised)"
-        vs_ric = "" if ric is None else f"{r['after'] / ric:.1f}"
-        lines.append(
-            f"| {r['plant']} | {r['order']} | {r['before']:.3f}{flag} | {r['after, SDP centre']:.3f} | "
-            f"{r['after']:.3f} | {r['after'] / r['before']:.2f} | "
-            f"{vs_ric} |"
-        )
-    ratio = [r["after"] / r["before"] for r in rows]
-    lines.append("")
-    lines.append(f"median after / before: {np.median(ratio):.2f} over {len(rows)} plants")
-    text = "\n".join(lines) + "\n"
-    (args.out / "lmi_speed.json").write_text(json.dumps(rows, indent=1))
+    t0 = time.perf_counter()
+    grid, plants = grid_rows(args.repeats)
+    gam = lmi_gamma_rows(plants, args.repeats)
+    hs = hinfsyn_rows(plants, args.repeats)
+    meta = {
+        "command": "python benchmarks/lmi_speed.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        "wall_time": time.perf_counter() - t0,
+    }
+    (args.out / "lmi_speed.json").write_text(
+        json.dumps({"meta": meta, "grid_points": grid, "lmi_gamma": gam, "hinfsyn_lmi": hs}, indent=1)
+    )
+    text = (
+        f"Command: `{meta['command']}`, {meta['date']}, {meta['wall_time']:.0f} s; shared 2-core machine "
+        "(other jobs running): read the ratios, not the absolute times.\n\n" + markdown(grid, gam, hs)
+    )
     (args.out / "lmi_speed.md").write_text(text)
     print(text)
     return 0
