@@ -53,7 +53,7 @@ from lpv_hinf.workflow.gridfile import grid_points, load_grid_file  # noqa: E402
 
 warnings.filterwarnings("ignore")
 
-ROUTES = {"before": {"normalize": False}, "after": {}}
+ROUTES = {"before": {"normalize": False}, "after": {"normalize": True}}
 
 
 def achieved_norm(P: control.StateSpace, ny: int, nu: int, ref: float) -> float:

@@ -7,8 +7,9 @@ Usage::
 
 "before" is the stage-1 route of main before the normalized variables
 (``normalize=False``: a full-tolerance first solve, then the same problem in the coordinates
-where ``R = S`` is diagonal); "after" the defaults (a coarse first solve, then one solve in
-normalized variables).  Both run interleaved in this process, ``N`` times each (medians).
+where ``R = S`` is diagonal); "after" ``normalize=True`` (a coarse first solve, then one solve
+in normalized variables: the default of ``lmi_gamma``, an option of ``hinfsyn_lmi``).
+Both run interleaved in this process, ``N`` times each (medians).
 
 1. Grid points (first, centre, last of ``grids/paper_axis.toml``): ``design_point`` as a
    schedule worker runs it (warm: one untimed call first), with ``lmi_gamma`` switched
@@ -16,8 +17,8 @@ normalized variables).  Both run interleaved in this process, ``N`` times each (
    as ``synthesize`` calls it) of the same two plants; ``gamma_opt`` of both loops.
 2. ``lmi_gamma`` on the velocity and position plants of those points: wall time, Clarabel
    iterations and solver time per stage-1 solve, KKT size of the solves.
-3. ``hinfsyn_lmi`` (defaults otherwise) on the same plants and the published cases of
-   ``tests/data/external``.
+3. ``hinfsyn_lmi`` (defaults otherwise) with ``normalize=False`` / ``True`` on the same
+   plants and the published cases of ``tests/data/external``.
 
 The machine may be shared: read the ratios (same run), not the absolute times.
 """
@@ -54,7 +55,7 @@ from lpv_hinf.workflow.gridfile import grid_points, load_grid_file  # noqa: E402
 
 warnings.filterwarnings("ignore")
 
-ROUTES = {"before": {"normalize": False}, "after": {}}
+ROUTES = {"before": {"normalize": False}, "after": {"normalize": True}}
 
 
 class SolveLog:

@@ -91,3 +91,17 @@ def test_previous_route_when_the_normalized_solve_cannot_be_used(monkeypatch):
     fallback, _ = lmi.lmi_gamma(P, 1, 1)
     assert fallback == old
     assert fallback == pytest.approx(hinfsyn_riccati(P, 1, 1).gamma, rel=1e-3)
+
+
+def test_hinfsyn_lmi_with_normalized_stage1_gives_a_verified_controller():
+    # opt-in for hinfsyn_lmi (its 1000-plant run: 997 verified, docs/benchmarks.md); reference:
+    # the checked Riccati bisection of Scherer et al. ex. 7 and an independent AB13DD norm
+    d = external_case("sgc97_ex7_h2_hinf.json")
+    P = ss_of(d["hinf_plant"])
+    r = lmi.hinfsyn_lmi(P, 1, 1, normalize=True)
+    assert r.gamma_opt == pytest.approx(hinfsyn_riccati(P, 1, 1).gamma, rel=1e-3)
+    CL = P.lft(r.controller, 1, 1)
+    assert np.max(np.linalg.eigvals(np.asarray(CL.A)).real) < 0
+    from lpv_hinf.analysis.norms import hinf_norm
+
+    assert hinf_norm(CL)[0] <= r.gamma

@@ -633,7 +633,7 @@ def hinfsyn_lmi(
     solver_options: dict[str, Any] | None = None,
     balance: bool = True,
     rebalance: bool = True,
-    normalize: bool = True,
+    normalize: bool = False,
     coordinates: np.ndarray | None = None,
     eps: float = 1e-8,
     bound: float | None = None,
@@ -709,6 +709,14 @@ def hinfsyn_lmi(
     rebalance : bool
         After the first solve, change to coordinates where ``R`` and ``S`` are
         equal and diagonal and solve again (better-conditioned reconstruction).
+    normalize : bool
+        Solve for the optimum in normalized variables after a coarse first solve
+        (Clarabel; see :func:`_projected` and :func:`lmi_gamma`, where it is the
+        default).  Off by default here: it gives a more accurate ``gamma_opt`` on
+        the axis plants, but the controllers built from its nearly singular
+        optimum are less well conditioned (Skogestad-Postlethwaite ex. 2.11:
+        largest controller pole 7.8e3 instead of 5.1e2 rad/s) and the design
+        workflow's LMI controllers change (docs/benchmarks.md).
     coordinates : ndarray, optional
         Initial state transformation (e.g. from a neighbouring design's
         ``info["coordinates"]``); replaces TB01ID balancing.
@@ -1042,10 +1050,16 @@ def lmi_gamma(
 
     ``polish=True`` solves the projected LMIs once more with CVXOPT, in the coordinates
     of the best solution, and keeps its level when it is smaller and its ``(R, S)``
-    satisfies the LMIs to working precision.  On the axis position plants Clarabel stops
-    0.13-0.38 % above the checked Riccati optimum; with CVXOPT's steps (normal equations)
-    seven of eight get within 0.11 %, for 2.5-3.5 times the time
-    (``benchmarks/lmi_accuracy.py``).
+    satisfies the LMIs to working precision.  By the previous route (``normalize=False``)
+    Clarabel stopped 0.13-0.38 % above the checked Riccati optimum on the axis position
+    plants; with CVXOPT's steps (normal equations) seven of eight got within 0.11 %, for
+    2.5-3.5 times the time.
+
+    ``normalize=True`` (default, Clarabel): a coarse first solve gives the scale of ``R``
+    and ``S``, and the optimum comes from one solve in normalized variables (see
+    :func:`_projected`); on the axis plants every optimum is then within 0.1 % of the
+    checked Riccati bisection, in 40-50 instead of 70-160 interior-point iterations on
+    the position plants.  ``normalize=False`` is the previous route (two full solves).
 
     Returns ``(gamma_opt, timings)``; raises like :func:`hinfsyn_lmi`.
     """
