@@ -189,8 +189,10 @@ def independent_check(P: control.StateSpace, K: control.StateSpace, gamma: float
     return None, norm
 
 
-def run_plant(rp: RandomPlant, *, before: bool = True) -> dict[str, Any]:
-    """Every measurement for one plant (see the module docstring)."""
+def run_plant(
+    rp: RandomPlant, *, before: bool = True, after_kw: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """Every measurement for one plant (see the module docstring); ``after_kw``: options of "after"."""
     row: dict[str, Any] = {
         "seed": rp.seed,
         "n": rp.n,
@@ -202,7 +204,7 @@ def run_plant(rp: RandomPlant, *, before: bool = True) -> dict[str, Any]:
     ric = hinfsyn_riccati(rp.P, 1, 1, rtol=1e-6)
     row["riccati_time"] = time.perf_counter() - t0
     row["riccati_gamma"] = ric.gamma
-    variants = [("after", {})]
+    variants = [("after", dict(after_kw or {}))]
     if before:
         variants.append(("after, SDP centre", {"centring": "sdp"}))
         variants.append(("before", {"backoff": 0.0, "fallback": False, "reconstruction": "lmi"}))
@@ -313,13 +315,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/lmi_reliability"))
     ap.add_argument("--no-before", action="store_true")
+    ap.add_argument(
+        "--normalize", action="store_true", help="'after' with normalize=True (normalized stage-1 variables)"
+    )
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
     rows = []
     for i in range(args.plants):
         rp = random_regular_plant(args.seed + i)
-        rows.append(run_plant(rp, before=not args.no_before))
+        rows.append(
+            run_plant(rp, before=not args.no_before, after_kw={"normalize": True} if args.normalize else None)
+        )
         if (i + 1) % 50 == 0:
             s = summarize(rows, "after")
             print(f"{i + 1} plants: after {s['verified']}/{s['plants']} verified", flush=True)
