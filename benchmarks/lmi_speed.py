@@ -77,6 +77,19 @@ class SolveLog:
         return dt
 
 
+def _timed(fn, spent: dict[str, float], key: str):
+    """``fn`` adding its wall time to ``spent[key]``."""
+
+    def inner(*a, **kw):
+        t0 = time.perf_counter()
+        try:
+            return fn(*a, **kw)
+        finally:
+            spent[key] += time.perf_counter() - t0
+
+    return inner
+
+
 def grid_rows(repeats: int) -> tuple[list[dict], list[tuple[str, control.StateSpace, int, int]]]:
     grid = load_grid_file(run.ROOT / "grids" / "paper_axis.toml")
     pts = dict(grid_points(grid))
@@ -89,15 +102,23 @@ def grid_rows(repeats: int) -> tuple[list[dict], list[tuple[str, control.StateSp
         plants += [(f"paper_axis{list(idx)} {loop}", P, ny, nu) for loop, P, ny, nu in Ps]
         row: dict[str, Any] = {"point": list(idx)}
         times: dict[str, list[float]] = {r: [] for r in ROUTES}
+        inside: dict[str, list[list[float]]] = {r: [] for r in ROUTES}
         ric: list[float] = []
         for k in range(repeats + 1):  # the first round warms up (imports, compiled problems)
             for route, kw in ROUTES.items():
-                with run.patched(hinf_mod, "lmi_gamma", functools.partial(lmi.lmi_gamma, **kw)):
+                spent = {"lmi_gamma": 0.0, "riccati": 0.0}
+                timed_lmi = _timed(functools.partial(lmi.lmi_gamma, **kw), spent, "lmi_gamma")
+                timed_ric = _timed(hinf_mod.hinfsyn_riccati, spent, "riccati")
+                with (
+                    run.patched(hinf_mod, "lmi_gamma", timed_lmi),
+                    run.patched(hinf_mod, "hinfsyn_riccati", timed_ric),
+                ):
                     t0 = time.perf_counter()
                     res = design_point(job)
                     dt = time.perf_counter() - t0
                 if k:
                     times[route].append(dt)
+                    inside[route].append([spent["lmi_gamma"], spent["riccati"]])
                 row[f"{route} ok"] = res.ok
                 for loop in ("velocity", "position"):
                     row[f"{route} {loop} gamma_opt"] = res.scalars.get(f"{loop}/gamma_opt")
@@ -108,6 +129,9 @@ def grid_rows(repeats: int) -> tuple[list[dict], list[tuple[str, control.StateSp
                 ric.append(time.perf_counter() - t0)
         for route in ROUTES:
             row[route] = float(np.median(times[route]))
+            lm, rc = np.median(np.array(inside[route]), axis=0)
+            row[f"{route} in lmi_gamma"] = float(lm)
+            row[f"{route} in riccati cross-check"] = float(rc)
         row["riccati both loops"] = float(np.median(ric))
         rows.append(row)
         print(
@@ -198,8 +222,9 @@ def markdown(grid: list[dict], gam: list[dict], hs: list[dict]) -> str:
         "## Grid points (design_point, paper axis)",
         "",
         "| point | before [s] | after [s] | after / before | checked Riccati, both loops [s] | "
-        "after / Riccati | gamma_opt change velocity, position |",
-        "|---|---|---|---|---|---|---|",
+        "after / Riccati | after: in lmi_gamma, in the Riccati cross-check, rest [s] | "
+        "gamma_opt change velocity, position |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in grid:
         dv = r["after velocity gamma_opt"] / r["before velocity gamma_opt"] - 1
@@ -207,6 +232,8 @@ def markdown(grid: list[dict], gam: list[dict], hs: list[dict]) -> str:
         L.append(
             f"| {r['point']} | {r['before']:.2f} | {r['after']:.2f} | {r['after'] / r['before']:.2f} | "
             f"{r['riccati both loops']:.3f} | {r['after'] / r['riccati both loops']:.1f} | "
+            f"{r['after in lmi_gamma']:.2f}, {r['after in riccati cross-check']:.2f}, "
+            f"{r['after'] - r['after in lmi_gamma'] - r['after in riccati cross-check']:.2f} | "
             f"{dv:+.1e}, {dp:+.1e} |"
         )
     L += [
