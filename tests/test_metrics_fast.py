@@ -41,7 +41,7 @@ from lpv_hinf.analysis.metrics import (
 )
 from lpv_hinf.analysis.norms import hinf_norm_checked, peak_gain_sweep
 from lpv_hinf.frequency import ResponseEvaluator
-from lpv_hinf.model.random_axis import axis_figures, random_axis
+from lpv_hinf.model.random_axis import axis_figures, draw_random_axis
 
 DATA = Path(__file__).resolve().parent / "data" / "paper_point_loops.json"
 
@@ -120,7 +120,7 @@ def test_paper_point_loops_match_the_previous_implementation(k):
 
 def _random_cascade(seed: int):
     """A random axis, a PI velocity loop (crossover: a third of the anti-resonance), a P position loop."""
-    axis = random_axis(seed)
+    axis = draw_random_axis(seed)
     wc = 2 * math.pi * axis_figures(axis)["f_ar"] / 3
     J = axis.motor_inertia + axis.link_inertia / axis.gear_ratio**2
     Cv = pi_controller(J * wc / axis.torque_constant, wc / 5)
