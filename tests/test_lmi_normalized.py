@@ -42,7 +42,7 @@ def test_normalized_lmis_are_congruent_to_the_original_ones():
     T, T1, T2, sig = lmi._normalizing_factors(R0, S0)
     np.testing.assert_allclose(T1 @ T1.T, R0, rtol=1e-8, atol=1e-8 * la.norm(R0))
     np.testing.assert_allclose(T2 @ T2.T, S0, rtol=1e-8, atol=1e-8 * la.norm(S0))
-    d = lmi._stage1_data(Ms)
+    d = lmi.projected_lmi_data(Ms)
     dn, W = lmi._normalized_data(d, T1, T2, 1.4)
     Rt, St = _random_spd(rng, n, 1), _random_spd(rng, n, 1)
     g = 1.3

@@ -45,6 +45,7 @@ _MODULES: dict[str, tuple[str, ...]] = {
         "step_metrics",
         "load_metrics",
         "step_response",
+        "step_responses",
         "simulate",
         "response_horizon",
         "time_grid",

@@ -34,6 +34,12 @@ _MODULES: dict[str, tuple[str, ...]] = {
         "lmi_gamma",
         "BACKOFF_LADDER",
         "DEFAULT_BACKOFF",
+        "SOLVER_OPTIONS",
+        "projected_lmi_data",
+        "reconstruction_lmi_data",
+        "reconstruct_variables",
+        "recover_controller",
+        "coupling_factors",
     ),
     "load_weights": (
         "FourBlockChoices",

@@ -56,9 +56,21 @@ from ..errors import InfeasibleError, SolverError, SynthesisError
 from .genplant import partition
 from .pole_region import PoleRegion, in_region
 from .scaling import balancing_transform, scale_plant, unscale_controller
-from .sdp import SOLVERS
+from .sdp import SOLVERS, null_space, solve, solved
 
-__all__ = ["HinfLmiResult", "hinfsyn_lmi", "lmi_gamma", "BACKOFF_LADDER", "DEFAULT_BACKOFF"]
+__all__ = [
+    "HinfLmiResult",
+    "hinfsyn_lmi",
+    "lmi_gamma",
+    "BACKOFF_LADDER",
+    "DEFAULT_BACKOFF",
+    "SOLVER_OPTIONS",
+    "projected_lmi_data",
+    "reconstruction_lmi_data",
+    "reconstruct_variables",
+    "recover_controller",
+    "coupling_factors",
+]
 
 
 @functools.lru_cache(maxsize=1)
@@ -98,7 +110,7 @@ def _clarabel_gamma_options() -> dict[str, Any]:
 
 # Settings that make each solver deliver a usable solution on these
 # ill-conditioned problems (measured on the paper axis; see docs/benchmarks.md).
-_DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
+SOLVER_OPTIONS: dict[str, dict[str, Any]] = {
     "CLARABEL": {},
     "SCS": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 20_000},
     "CVXOPT": {"kktsolver": "robust", "abstol": 1e-7, "reltol": 1e-6, "feastol": 5e-5, "max_iters": 100},
@@ -160,16 +172,6 @@ def _block_rows(m: int, i0: int, j0: int, p: int, q: int) -> np.ndarray:
 def _sym_coeff(Lm: np.ndarray, Nm: np.ndarray) -> np.ndarray:
     """Coefficients of ``X -> L X N + N' X L'`` in vec form (``X`` square)."""
     return np.kron(Nm.T, Lm) + np.kron(Lm, Nm.T)
-
-
-def _null(M: np.ndarray) -> np.ndarray:
-    """Orthonormal basis of the null space of M (by SVD)."""
-    if M.shape[0] == 0:
-        return np.eye(M.shape[1])
-    u, s, vt = la.svd(M)
-    tol = max(M.shape) * np.finfo(float).eps * (s[0] if s.size else 1.0)
-    rank = int(np.sum(s > tol))
-    return vt[rank:].T
 
 
 # --------------------------------------------------------------------------
@@ -280,12 +282,29 @@ def clear_problem_cache() -> None:
 # --------------------------------------------------------------------------
 
 
-def _stage1_data(M: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+def projected_lmi_data(M: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The two projected LMIs of the H-infinity problem in vec form, affine in ``(R, S, gamma)``.
+
+    Gahinet & Apkarian (1994): with ``N_R`` a basis of the null space of ``[B2' D12']``
+    and ``N_S`` of ``[C2 D21]``, a controller of level ``gamma`` exists iff some
+    ``R, S`` make both LMIs negative definite and ``[R I; I S] >= 0``.  Each LMI ``k``
+    is ``vec(L_k) = Phi_k vec(R or S) + g_k gamma + c_k``.
+
+    Parameters
+    ----------
+    M : dict
+        The partitioned plant (:func:`~lpv_hinf.synthesis.genplant.partition`, no ``D22``).
+
+    Returns
+    -------
+    dict
+        ``Phi1, g1, c1, Phi2, g2, c2`` and the LMI sizes ``m1, m2``.
+    """
     A, B1, B2, C1, C2 = M["A"], M["B1"], M["B2"], M["C1"], M["C2"]
     D11, D12, D21 = M["D11"], M["D12"], M["D21"]
     n, nw, nz = A.shape[0], B1.shape[1], C1.shape[0]
-    NR = _null(np.hstack([B2.T, D12.T]))  # (n+nz) x kR
-    NS = _null(np.hstack([C2, D21]))  # (n+nw) x kS
+    NR = null_space(np.hstack([B2.T, D12.T]))  # (n+nz) x kR
+    NS = null_space(np.hstack([C2, D21]))  # (n+nw) x kS
     kR, kS = NR.shape[1], NS.shape[1]
     N1, N2 = NR[:n], NR[n:]
     M1, M2 = NS[:n], NS[n:]
@@ -364,33 +383,12 @@ def _normalized_data(
     return out, W
 
 
-def _solve(problem: cp.Problem, solver: str, options: dict[str, Any]) -> float:
-    t0 = time.perf_counter()
-    try:
-        with warnings.catch_warnings():
-            # "solution may be inaccurate": the status says so, and every result is verified
-            warnings.simplefilter("ignore", UserWarning)
-            # warm_start=False: a cached problem re-solved with new Parameter values must
-            # give the same answer as a fresh one (a warm-started Clarabel keeps the previous
-            # point's data scaling), so a grid point does not depend on which points its
-            # worker solved before it (resume, process pool and dask give the same table)
-            problem.solve(solver=solver, **{"warm_start": False, **options})
-    except (cp.error.SolverError, ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
-        # cvxpy wraps most solver failures; CVXOPT can also leak its own arithmetic errors
-        raise SolverError(f"{solver} failed: {type(exc).__name__}: {exc}") from None
-    return time.perf_counter() - t0
-
-
-def _ok(problem: cp.Problem) -> bool:
-    return problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
-
-
 # --------------------------------------------------------------------------
 # Stage 2: reconstruction
 # --------------------------------------------------------------------------
 
 
-def _split(R: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def coupling_factors(R: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``M, N`` with ``M N' = I - R S``, split evenly by the SVD (best conditioned)."""
     E = np.eye(R.shape[0]) - R @ S
     U, s, Vt = la.svd(E)
@@ -438,7 +436,9 @@ def _brl_blocks(
     return 0.5 * (Psi + Psi.T), Pt, Q
 
 
-def _stage2_data(M: dict[str, np.ndarray], R: np.ndarray, S: np.ndarray, gamma: float) -> dict[str, Any]:
+def reconstruction_lmi_data(
+    M: dict[str, np.ndarray], R: np.ndarray, S: np.ndarray, gamma: float
+) -> dict[str, Any]:
     """The bounded-real LMI of :func:`_brl_blocks` in vec form (for the reconstruction SDP)."""
     Psi, Pt, Q = _brl_blocks(M, R, S, gamma)
     n = M["A"].shape[0]
@@ -455,7 +455,7 @@ def _stage1_margin(M: dict[str, np.ndarray], R: np.ndarray, S: np.ndarray, gamma
     ``min(-lambda_max(L1) / ||L1||, -lambda_max(L2) / ||L2||, lambda_min([R I; I S]) / ||.||)``;
     positive when all three hold strictly.
     """
-    d = _stage1_data(M)
+    d = projected_lmi_data(M)
     n = R.shape[0]
     out = math.inf
     for Phi, g, c, m, X in (
@@ -581,13 +581,13 @@ def _explicit_thetas_impl(M, R, S, gamma, n_keep):
     return out[:n_keep]
 
 
-def _recover(
+def recover_controller(
     M: dict[str, np.ndarray], R: np.ndarray, S: np.ndarray, Th: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Controller matrices from ``Theta^`` (inverse of the change of variables)."""
     A, B2, C2 = M["A"], M["B2"], M["C2"]
     n = A.shape[0]
-    Mm, Nm = _split(R, S)
+    Mm, Nm = coupling_factors(R, S)
     Ah, Bh, Ch, Dh = Th[:n, :n], Th[:n, n:], Th[n:, :n], Th[n:, n:]
     DK = Dh
     CK = la.solve(Mm, (Ch - DK @ C2 @ R).T).T  # (C^ - DK C2 R) M^-T
@@ -766,13 +766,13 @@ def hinfsyn_lmi(
     n = Ms["A"].shape[0]
 
     def timed_solve(problem: cp.Problem, slv: str, opts: dict[str, Any]) -> float:
-        dt = _solve(problem, slv, opts)
+        dt = solve(problem, slv, opts)
         timings["solve"] += dt
         return dt
 
     def build(Mx, scx, R, S, Theta) -> control.StateSpace:
         t0 = time.perf_counter()
-        AK, BK, CK, DK = unscale_controller(*_recover(Mx, R, S, Theta), scx)
+        AK, BK, CK, DK = unscale_controller(*recover_controller(Mx, R, S, Theta), scx)
         if np.any(D22 != 0):  # loop shifting: K = K0 (I + D22 K0)^-1
             K = control.feedback(control.ss(AK, BK, CK, DK), control.ss([], [], [], D22), sign=-1)
         else:
@@ -840,7 +840,7 @@ def hinfsyn_lmi(
             if solver != "CLARABEL" or solver_options or "CVXOPT" not in cp.installed_solvers():
                 raise
             info["solver_fallback"] = "CLARABEL did not solve the projected LMIs; CVXOPT used"
-            solver, options = "CVXOPT", dict(_DEFAULT_OPTIONS["CVXOPT"])
+            solver, options = "CVXOPT", dict(SOLVER_OPTIONS["CVXOPT"])
             sdp_options = options
             gamma_opt, R0, S0, Ms, sc, bound = _projected(
                 Ms, sc, M0, n, solver, options, eps, bound, rebalance, timings, normalize=normalize
@@ -881,7 +881,7 @@ def hinfsyn_lmi(
                         )
                 else:
                     try:
-                        cands = [_reconstruct(Ms, R, S, level, solver, options, eps, timings)]
+                        cands = [reconstruct_variables(Ms, R, S, level, solver, options, eps, timings)]
                     except SynthesisError as exc:
                         info["attempts"].append(
                             {"backoff": b, "centre": tag, "method": method, "reason": str(exc)}
@@ -1022,7 +1022,7 @@ def _prepare(
         raise SolverError(f"unknown solver {solver!r}; choose one of {', '.join(SOLVERS)}")
     if solver not in cp.installed_solvers():
         raise SolverError(f"solver {solver} is not installed")
-    options = dict(_DEFAULT_OPTIONS[solver])
+    options = dict(SOLVER_OPTIONS[solver])
     options.update(solver_options or {})
     P = control.ss(P)
     Mfull = partition(P, nmeas, ncon)
@@ -1152,7 +1152,7 @@ def _projected(
 
     def once(Mx, bnd, slv=solver, opts=options, norm=None):
         t0 = time.perf_counter()
-        d = _stage1_data(Mx)
+        d = projected_lmi_data(Mx)
         coupled = norm is not None
         if coupled:
             d, W = _normalized_data(d, norm[1], norm[2], norm[3])
@@ -1161,10 +1161,10 @@ def _projected(
         _set_stage1(prob, d, eps, bnd)
         timings["build"] += time.perf_counter() - t0
         try:
-            timings["solve"] += _solve(prob.problem, slv, opts)
+            timings["solve"] += solve(prob.problem, slv, opts)
         except SolverError:
             return None
-        if not _ok(prob.problem) or prob.gamma.value is None:
+        if not solved(prob.problem) or prob.gamma.value is None:
             return None
         R, S = prob.R.value, prob.S.value
         if coupled:  # back to the balanced coordinates T: R = Sigma^1/2 R~ Sigma^1/2, same for S
@@ -1228,7 +1228,7 @@ def _projected(
     ok = [f for f in found if _stage1_margin(f[3], f[1], f[2], f[0]) >= -_MARGIN_TOL]
     best = min(ok, key=lambda f: f[0] * (1.0 - 1e-9 * found.index(f))) if ok else found[-1]
     if polish and solver != "CVXOPT" and "CVXOPT" in cp.installed_solvers():
-        polished = once(best[3], bound, "CVXOPT", dict(_DEFAULT_OPTIONS["CVXOPT"]))
+        polished = once(best[3], bound, "CVXOPT", dict(SOLVER_OPTIONS["CVXOPT"]))
         if (
             polished is not None
             and polished[0] < best[0]
@@ -1241,37 +1241,48 @@ def _projected(
 def _well_conditioned(Ms, n, level, R, S, solver, options, eps, bound, timings, info):
     """At a backed-off level, the (R, S) with the largest common margin on the LMIs."""
     t0 = time.perf_counter()
-    d1 = _stage1_data(Ms)
+    d1 = projected_lmi_data(Ms)
     prob = _stage1(n, d1["m1"], d1["m2"], True, bound is not None)
     _set_stage1(prob, d1, eps, bound, gamma=level)
     timings["build"] += time.perf_counter() - t0
     try:
-        timings["solve"] += _solve(prob.problem, solver, options)
+        timings["solve"] += solve(prob.problem, solver, options)
     except SolverError:
         return R, S, False
-    if _ok(prob.problem) and prob.R.value is not None and prob.t.value is not None and prob.t.value > 0:
+    if solved(prob.problem) and prob.R.value is not None and prob.t.value is not None and prob.t.value > 0:
         info["margin"] = float(prob.t.value)
         return prob.R.value, prob.S.value, True
     return R, S, False
 
 
-def _reconstruct(Ms, R, S, level, solver, options, eps, timings):
-    """Stage 2: controller variables from the bounded-real LMI at a fixed level."""
+def reconstruct_variables(Ms, R, S, level, solver, options, eps, timings):
+    """Stage 2: the controller variables ``Theta^`` from the bounded-real LMI at a fixed level.
+
+    Solves the LMI of :func:`reconstruction_lmi_data` (``R, S`` fixed) for ``Theta^``,
+    raising the level slightly when the solver fails at it; returns ``(Theta^, level)``
+    (controller matrices by :func:`recover_controller`).  ``timings`` accumulates the
+    ``solve`` and ``reconstruct`` times.
+
+    Raises
+    ------
+    SynthesisError
+        No solution after six raised levels.
+    """
     t0 = time.perf_counter()
     prob2 = None
     for attempt in range(6):
-        d2 = _stage2_data(Ms, R, S, level)
+        d2 = reconstruction_lmi_data(Ms, R, S, level)
         prob2 = _stage2(d2["mk"], *d2["shape"])
         prob2.Phi.value = d2["Phi"]
         prob2.psi.value = d2["psi"]
         prob2.eps.value = eps * 1e-2
         timings["reconstruct"] += time.perf_counter() - t0
         try:
-            timings["solve"] += _solve(prob2.problem, solver, options)
+            timings["solve"] += solve(prob2.problem, solver, options)
         except SolverError:
             pass
         t0 = time.perf_counter()
-        if _ok(prob2.problem) and prob2.Theta.value is not None:
+        if solved(prob2.problem) and prob2.Theta.value is not None:
             return prob2.Theta.value, level
         level *= 1.0 + max(1e-6, 10.0 ** (attempt - 6))
     raise SynthesisError(f"controller reconstruction failed ({solver}: {prob2.problem.status})")

@@ -35,6 +35,7 @@ import numpy as np
 
 from ..errors import InfeasibleError
 from .pole_region import PoleRegion
+from .sdp import solved
 
 __all__ = ["solve_multiobjective"]
 
@@ -173,7 +174,7 @@ def solve_multiobjective(
     if fixed:
         p.gamma.value = gamma_level
     t = solve_fn(p.problem, solver, options)
-    if p.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or p.X.value is None:
+    if not solved(p.problem) or p.X.value is None:
         raise InfeasibleError(f"region-constrained H-infinity LMIs infeasible ({solver}: {p.problem.status})")
     Th = np.block([[p.Ah.value, p.Bh.value], [p.Ch.value, p.Dh.value]])
     g = float(gamma_level if fixed else p.gamma.value)

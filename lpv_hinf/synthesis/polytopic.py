@@ -86,11 +86,11 @@ Synthesis and reconstruction
 ----------------------------
 :func:`polytopic_hinf` minimizes ``gamma`` over the projected LMIs at every
 vertex with common ``(R, S)`` (the vec-form data of
-:func:`lpv_hinf.synthesis.lmi._stage1_data`), backs off
+:func:`lpv_hinf.synthesis.lmi.projected_lmi_data`), backs off
 (``gamma = (1 + backoff) gamma_opt``) to the most-centred ``(R, S)`` and
 reconstructs each vertex controller from the bounded-real LMI with the
 common closed-loop Lyapunov matrix built from ``(R, S)``
-(:func:`lpv_hinf.synthesis.lmi._stage2_data` / ``_recover``): that LMI is
+(:func:`lpv_hinf.synthesis.lmi.reconstruction_lmi_data` / ``recover_controller``): that LMI is
 jointly affine in the plant data and the controller variables, and the map
 back to the controller matrices is affine in them too, so the convex
 combination of the vertex controllers satisfies it at every point of the
@@ -135,8 +135,15 @@ import slycot
 from ..analysis.norms import hinf_norm, is_stable
 from ..errors import InfeasibleError, LpvHinfError, SolverError, SynthesisError
 from ..model.axis import AxisParameters, axis_ss
-from .lmi import _DEFAULT_OPTIONS, SOLVERS, _reconstruct, _recover, _solve, _stage1_data
+from .lmi import (
+    SOLVER_OPTIONS,
+    coupling_factors,
+    projected_lmi_data,
+    reconstruct_variables,
+    recover_controller,
+)
 from .scaling import PlantScaling, balancing_transform, scale_plant, unscale_controller
+from .sdp import SOLVERS, installed_solvers, solve, solved
 from .specs import TimeSpecs
 from .weights import ZeroPreservingChoices, zero_preserving_weights
 
@@ -923,10 +930,9 @@ def _closed_loop_mats(M: dict[str, np.ndarray], K: tuple[np.ndarray, ...]) -> tu
 
 def _closed_loop_lyapunov(R: np.ndarray, S: np.ndarray) -> np.ndarray:
     """``X_cl`` (for ``u = +K y`` in the scaled coordinates) from ``R, S`` and the split of ``I - R S``."""
-    from .lmi import _split
 
     n = R.shape[0]
-    Mm, Nm = _split(R, S)
+    Mm, Nm = coupling_factors(R, S)
     Pi1 = np.block([[R, np.eye(n)], [Mm.T, np.zeros((n, n))]])
     Pi2 = np.block([[np.eye(n), S], [np.zeros((n, n)), Nm.T]])
     return la.solve(Pi1.T, Pi2.T).T  # X_cl Pi1 = Pi2
@@ -1017,13 +1023,13 @@ def polytopic_hinf(
     """
     t_start = time.perf_counter()
     solver = str(solver).upper()
-    if solver not in SOLVERS or solver not in cp.installed_solvers():
+    if solver not in SOLVERS or solver not in installed_solvers():
         raise SolverError(f"solver {solver!r} is not available (choose from {', '.join(SOLVERS)})")
     if not (isinstance(backoff, (int, float)) and math.isfinite(backoff) and backoff >= 0):
         raise SynthesisError(f"backoff must be a finite number >= 0, got {backoff!r}")
     if not continuation or abs(continuation[-1] - 1.0) > 1e-12:
         raise SynthesisError("continuation must end at 1.0 (the full box)")
-    options = dict(_DEFAULT_OPTIONS[solver])
+    options = dict(SOLVER_OPTIONS[solver])
     options.update(solver_options or {})
     timings = {"build": 0.0, "solve": 0.0, "reconstruct": 0.0, "verify": 0.0}
     info: dict[str, Any] = {"backoff": backoff, "continuation": []}
@@ -1041,12 +1047,12 @@ def polytopic_hinf(
         out = [scale_plant(p, T=T, w0=w0) for p in parts]
         return [o[0] for o in out], out[0][1]
 
-    def solve(prob: cp.Problem) -> bool:
+    def attempt(prob: cp.Problem) -> bool:
         try:
-            timings["solve"] += _solve(prob, solver, options)
+            timings["solve"] += solve(prob, solver, options)
         except SolverError:
             return False
-        return prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
+        return solved(prob)
 
     n = plant.nstates
     last_ok = 0.0
@@ -1056,10 +1062,10 @@ def polytopic_hinf(
         parts = vertex_parts(box.scaled(frac)) if frac < 1.0 else full
         t0 = time.perf_counter()
         Ms, _ = scaled(parts, T)
-        datas = [_stage1_data(M) for M in Ms]
+        datas = [projected_lmi_data(M) for M in Ms]
         prob, Rv, Sv, gv, _ = _lmis(datas, n, None, eps)
         timings["build"] += time.perf_counter() - t0
-        if not solve(prob) or gv.value is None:
+        if not attempt(prob) or gv.value is None:
             raise InfeasibleError(
                 f"polytopic LMIs infeasible or unsolved ({solver}) on {frac:.0%} of the box "
                 f"(last feasible fraction {last_ok:.0%}, gamma_opt there {gamma_opt:.4g})"
@@ -1067,7 +1073,7 @@ def polytopic_hinf(
         g = float(gv.value)
         level = (1.0 + max(backoff, 0.05)) * g
         prob2, Rv2, Sv2, _, tv = _lmis(datas, n, level, eps)
-        if not solve(prob2) or tv.value is None or tv.value <= 0:
+        if not attempt(prob2) or tv.value is None or tv.value <= 0:
             raise SolverError(f"no centred solution at gamma = {level:.4g} on {frac:.0%} of the box")
         R, S = Rv2.value, Sv2.value
         info["continuation"].append({"fraction": frac, "gamma_opt": g, "margin": float(tv.value)})
@@ -1080,13 +1086,13 @@ def polytopic_hinf(
             T = T @ T2
     # final: minimum on the full box in the last coordinates, then the centred solution at the level
     Ms, sc = scaled(full, T)
-    datas = [_stage1_data(M) for M in Ms]
+    datas = [projected_lmi_data(M) for M in Ms]
     prob, Rv, Sv, gv, _ = _lmis(datas, n, None, eps)
-    if solve(prob) and gv.value is not None:
+    if attempt(prob) and gv.value is not None:
         gamma_opt = min(gamma_opt, float(gv.value))
     gamma_level = (1.0 + backoff) * gamma_opt
     prob2, Rv2, Sv2, _, tv = _lmis(datas, n, gamma_level, eps)
-    if not solve(prob2) or tv.value is None or tv.value <= 0:
+    if not attempt(prob2) or tv.value is None or tv.value <= 0:
         raise SolverError(f"no centred solution at gamma = {gamma_level:.4g} on the full box")
     R, S = Rv2.value, Sv2.value
     info["margin"] = float(tv.value)
@@ -1104,7 +1110,7 @@ def polytopic_hinf(
     idx = box.vertex_indices()
     for i, M in zip(idx, Ms):
         tm: dict[str, float] = {"build": 0.0, "solve": 0.0, "reconstruct": 0.0}
-        Th, lev = _reconstruct(M, R, S, gamma_level, solver, options, eps, tm)
+        Th, lev = reconstruct_variables(M, R, S, gamma_level, solver, options, eps, tm)
         timings["solve"] += tm["solve"]
         thetas[i] = Th
         levels.append(lev)
@@ -1112,7 +1118,7 @@ def polytopic_hinf(
     if level > gamma_level:
         # a vertex needed a higher level: rebuild the others at the common one
         for i, M in zip(idx, Ms):
-            Th, _ = _reconstruct(
+            Th, _ = reconstruct_variables(
                 M, R, S, level, solver, options, eps, {"build": 0.0, "solve": 0.0, "reconstruct": 0.0}
             )
             thetas[i] = Th
@@ -1120,7 +1126,7 @@ def polytopic_hinf(
     raw: dict[tuple[int, ...], control.StateSpace] = {}
     cert = 0.0
     for i, M in zip(idx, Ms):
-        Ks = _recover(M, R, S, thetas[i])
+        Ks = recover_controller(M, R, S, thetas[i])
         cert = max(cert, _brl_level(0.5 * (Xcl + Xcl.T), _closed_loop_mats(M, Ks), level))
         raw[i] = control.ss(*unscale_controller(*Ks, sc))
     timings["reconstruct"] += time.perf_counter() - t0
@@ -1143,8 +1149,8 @@ def polytopic_hinf(
     vg: dict[tuple[int, ...], float] = {}
     if vertex_gammas:
         for i, M in zip(idx, Ms):
-            prob1, _, _, g1, _ = _lmis([_stage1_data(M)], n, None, eps)
-            vg[i] = float(g1.value) if solve(prob1) and g1.value is not None else math.nan
+            prob1, _, _, g1, _ = _lmis([projected_lmi_data(M)], n, None, eps)
+            vg[i] = float(g1.value) if attempt(prob1) and g1.value is not None else math.nan
     timings["verify"] += time.perf_counter() - t0
     poles = np.concatenate([np.linalg.eigvals(np.asarray(K.A)) for K in raw.values()])
     info["max_controller_pole"] = float(np.max(np.abs(poles)))

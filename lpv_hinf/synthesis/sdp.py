@@ -67,8 +67,16 @@ class SolveRecord:
         The solver's own time as cvxpy reports it (NaN when it reports none, e.g. CVXOPT).
     compile_seconds : float
         cvxpy's compilation time of this solve (NaN when not reported).
+    iterations : int or None
+        The solver's iteration count (None when not reported).
+    variables : int
+        Scalar variables of the cvxpy problem.
     failed : str
         The error when the solver raised, else "".
+    problem_data : dict or None
+        With ``record(problem_data=True)``: rows, columns and nonzeros of the conic
+        constraint matrix the solver received (compiled again after the solve, so not
+        inside a timed region).
     """
 
     solver: str
@@ -76,10 +84,13 @@ class SolveRecord:
     seconds: float
     solver_seconds: float
     compile_seconds: float
+    iterations: int | None = None
+    variables: int = 0
     failed: str = ""
+    problem_data: dict[str, int] | None = None
 
 
-_RECORDERS: list[list[SolveRecord]] = []
+_RECORDERS: list[tuple[list[SolveRecord], bool]] = []
 
 
 def installed_solvers() -> tuple[str, ...]:
@@ -134,22 +145,37 @@ def solve(problem: Any, solver: str, options: dict[str, Any] | None = None) -> f
         err = f"{solver} failed: {type(exc).__name__}: {exc}"
     seconds = time.perf_counter() - t0
     if _RECORDERS:
-        stats = getattr(problem, "solver_stats", None)
-        st = getattr(stats, "solve_time", None) if stats is not None and not err else None
-        ct = getattr(problem, "compilation_time", None)
-        rec = SolveRecord(
-            solver=solver,
-            status=str(problem.status) if not err else "error",
-            seconds=seconds,
-            solver_seconds=float(st) if st is not None else float("nan"),
-            compile_seconds=float(ct) if ct is not None and not err else float("nan"),
-            failed=err,
-        )
-        for log in _RECORDERS:
-            log.append(rec)
+        _record(problem, solver, seconds, err)
     if err:
         raise SolverError(err) from None
     return seconds
+
+
+def _record(problem: Any, solver: str, seconds: float, err: str) -> None:
+    stats = getattr(problem, "solver_stats", None) if not err else None
+    st = getattr(stats, "solve_time", None) if stats is not None else None
+    it = getattr(stats, "num_iters", None) if stats is not None else None
+    ct = getattr(problem, "compilation_time", None)
+    data = None
+    if any(want for _, want in _RECORDERS):
+        try:
+            A = problem.get_problem_data(solver)[0]["A"]
+            data = {"rows": int(A.shape[0]), "columns": int(A.shape[1]), "nonzeros": int(A.nnz)}
+        except Exception:  # noqa: BLE001 - statistics only
+            data = None
+    rec = SolveRecord(
+        solver=solver,
+        status=str(problem.status) if not err else "error",
+        seconds=seconds,
+        solver_seconds=float(st) if st is not None else float("nan"),
+        compile_seconds=float(ct) if ct is not None and not err else float("nan"),
+        iterations=int(it) if it is not None else None,
+        variables=int(problem.size_metrics.num_scalar_variables),
+        failed=err,
+        problem_data=data,
+    )
+    for log, _ in _RECORDERS:
+        log.append(rec)
 
 
 def solved(problem: Any) -> bool:
@@ -160,8 +186,9 @@ def solved(problem: Any) -> bool:
 
 
 @contextlib.contextmanager
-def record() -> Iterator[list[SolveRecord]]:
-    """Collect a :class:`SolveRecord` for every :func:`solve` inside the ``with`` block.
+def record(*, problem_data: bool = False) -> Iterator[list[SolveRecord]]:
+    """Collect a :class:`SolveRecord` for every :func:`solve` inside the ``with`` block
+    (``problem_data=True``: also the size of the conic constraint matrix).
 
     >>> from lpv_hinf.synthesis import sdp
     >>> with sdp.record() as log:
@@ -170,11 +197,12 @@ def record() -> Iterator[list[SolveRecord]]:
     []
     """
     log: list[SolveRecord] = []
-    _RECORDERS.append(log)
+    entry = (log, bool(problem_data))
+    _RECORDERS.append(entry)
     try:
         yield log
     finally:
-        _RECORDERS.remove(log)
+        del _RECORDERS[next(i for i, e in enumerate(_RECORDERS) if e is entry)]
 
 
 def null_space(M: np.ndarray) -> np.ndarray:
