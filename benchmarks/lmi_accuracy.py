@@ -46,7 +46,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import run  # noqa: E402  (loop_plants: the workflow's generalized plants)
 
 from lpv_hinf.analysis.norms import hinf_norm, is_stable  # noqa: E402
-from lpv_hinf.synthesis import lmi  # noqa: E402
+from lpv_hinf.synthesis import lmi, sdp  # noqa: E402
 from lpv_hinf.synthesis.hinf import minimal_plant  # noqa: E402
 from lpv_hinf.synthesis.riccati import hinfsyn_riccati, riccati_violations  # noqa: E402
 from lpv_hinf.workflow.gridfile import grid_points, load_grid_file  # noqa: E402
@@ -77,50 +77,42 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/lmi_accuracy"))
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    solves: list[dict] = []
-    real_solve = lmi._solve
-
-    def logged(problem, solver, options):
-        dt = real_solve(problem, solver, options)
-        solves.append({"status": problem.status, "iterations": problem.solver_stats.num_iters})
-        return dt
-
     rows = []
     t_all = time.perf_counter()
-    with run.patched(lmi, "_solve", logged):
-        for gname in ("paper_axis", "stiff_axis", "arm6_axis1"):
-            grid = load_grid_file(run.ROOT / "grids" / f"{gname}.toml")
-            pts = dict(grid_points(grid))
-            keys = sorted(pts)
-            for idx in (keys[0], keys[len(keys) // 2], keys[-1]):
-                gps, why = run.loop_plants(pts[idx], run.DesignOptions())
-                if why:
-                    rows.append({"case": f"{gname}{list(idx)}", "failure": why})
-                for loop, gp in zip(("velocity", "position"), gps):
-                    P = minimal_plant(gp.sys)
-                    if riccati_violations(P, gp.ny, gp.nu):
-                        continue
-                    ref = hinfsyn_riccati(P, gp.ny, gp.nu, rtol=1e-7).gamma
-                    row = {"case": f"{gname}{list(idx)} {loop}", "order": int(P.nstates), "riccati": ref}
-                    row["achieved"] = achieved_norm(P, gp.ny, gp.nu, ref)
-                    for route, kw in ROUTES.items():
-                        solves.clear()
+    for gname in ("paper_axis", "stiff_axis", "arm6_axis1"):
+        grid = load_grid_file(run.ROOT / "grids" / f"{gname}.toml")
+        pts = dict(grid_points(grid))
+        keys = sorted(pts)
+        for idx in (keys[0], keys[len(keys) // 2], keys[-1]):
+            gps, why = run.loop_plants(pts[idx], run.DesignOptions())
+            if why:
+                rows.append({"case": f"{gname}{list(idx)}", "failure": why})
+            for loop, gp in zip(("velocity", "position"), gps):
+                P = minimal_plant(gp.sys)
+                if riccati_violations(P, gp.ny, gp.nu):
+                    continue
+                ref = hinfsyn_riccati(P, gp.ny, gp.nu, rtol=1e-7).gamma
+                row = {"case": f"{gname}{list(idx)} {loop}", "order": int(P.nstates), "riccati": ref}
+                row["achieved"] = achieved_norm(P, gp.ny, gp.nu, ref)
+                for route, kw in ROUTES.items():
+                    with sdp.record() as log:
                         t0 = time.perf_counter()
                         g, _ = lmi.lmi_gamma(P, gp.ny, gp.nu, **kw)
-                        row[route] = {
-                            "gamma_opt": g,
-                            "rel_dev": float(g / ref - 1.0),
-                            "time": time.perf_counter() - t0,
-                            "solves": list(solves),
-                        }
-                    rows.append(row)
-                    print(
-                        row["case"],
-                        row["order"],
-                        f"achieved {row['achieved'] / ref - 1:+.1e}",
-                        {r: f"{row[r]['rel_dev']:+.1e}" for r in ROUTES},
-                        flush=True,
-                    )
+                        dt = time.perf_counter() - t0
+                    row[route] = {
+                        "gamma_opt": g,
+                        "rel_dev": float(g / ref - 1.0),
+                        "time": dt,
+                        "solves": [{"status": r.status, "iterations": r.iterations} for r in log],
+                    }
+                rows.append(row)
+                print(
+                    row["case"],
+                    row["order"],
+                    f"achieved {row['achieved'] / ref - 1:+.1e}",
+                    {r: f"{row[r]['rel_dev']:+.1e}" for r in ROUTES},
+                    flush=True,
+                )
     wall = time.perf_counter() - t_all
     (args.out / "lmi_accuracy.json").write_text(json.dumps({"wall_time": wall, "rows": rows}, indent=1))
 

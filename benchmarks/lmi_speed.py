@@ -47,7 +47,7 @@ import run  # noqa: E402  (loop_plants, point_job, patched: the workflow's plant
 
 from lpv_hinf.errors import LpvHinfError  # noqa: E402
 from lpv_hinf.synthesis import hinf as hinf_mod  # noqa: E402
-from lpv_hinf.synthesis import lmi  # noqa: E402
+from lpv_hinf.synthesis import lmi, sdp  # noqa: E402
 from lpv_hinf.synthesis.hinf import minimal_plant  # noqa: E402
 from lpv_hinf.synthesis.riccati import hinfsyn_riccati, riccati_violations  # noqa: E402
 from lpv_hinf.workflow.family import design_point, family_options  # noqa: E402
@@ -58,23 +58,21 @@ warnings.filterwarnings("ignore")
 ROUTES = {"before": {"normalize": False}, "after": {"normalize": True}}
 
 
-class SolveLog:
-    """Clarabel iterations, solver time and KKT size of every stage-1 solve (wraps ``lmi._solve``)."""
-
-    def __init__(self) -> None:
-        self.records: list[dict[str, Any]] = []
-        self.kkt = False  # also record the KKT size (recompiles the problem: not in a timed call)
-        self._real = lmi._solve
-
-    def __call__(self, problem, solver, options):
-        dt = self._real(problem, solver, options)
-        st = problem.solver_stats
-        rec = {"status": problem.status, "iterations": st.num_iters, "solver_s": st.solve_time, "wall_s": dt}
-        if self.kkt and solver == "CLARABEL":
-            A = problem.get_problem_data(solver)[0]["A"]
-            rec["kkt"] = {"variables": int(A.shape[1]), "constraints": int(A.shape[0]), "nnz_A": int(A.nnz)}
-        self.records.append(rec)
-        return dt
+def _solve_rows(log) -> list[dict[str, Any]]:
+    """The recorded solves (``sdp.record``) as the rows this benchmark writes."""
+    out = []
+    for r in log:
+        rec = {
+            "status": r.status,
+            "iterations": r.iterations,
+            "solver_s": r.solver_seconds,
+            "wall_s": r.seconds,
+        }
+        if r.problem_data is not None:
+            d = r.problem_data
+            rec["kkt"] = {"variables": d["columns"], "constraints": d["rows"], "nnz_A": d["nonzeros"]}
+        out.append(rec)
+    return out
 
 
 def _timed(fn, spent: dict[str, float], key: str):
@@ -144,28 +142,24 @@ def grid_rows(repeats: int) -> tuple[list[dict], list[tuple[str, control.StateSp
 
 def lmi_gamma_rows(plants, repeats: int) -> list[dict]:
     rows = []
-    log = SolveLog()
-    with run.patched(lmi, "_solve", log):
-        for name, P, ny, nu in plants:
-            row: dict[str, Any] = {"plant": name, "order": int(P.nstates)}
-            ref = None if riccati_violations(P, ny, nu) else hinfsyn_riccati(P, ny, nu, rtol=1e-7).gamma
-            for route, kw in ROUTES.items():
-                times = []
-                for _ in range(repeats):
-                    log.records.clear()
+    for name, P, ny, nu in plants:
+        row: dict[str, Any] = {"plant": name, "order": int(P.nstates)}
+        ref = None if riccati_violations(P, ny, nu) else hinfsyn_riccati(P, ny, nu, rtol=1e-7).gamma
+        for route, kw in ROUTES.items():
+            times = []
+            for _ in range(repeats):
+                with sdp.record() as log:
                     t0 = time.perf_counter()
                     g, _ = lmi.lmi_gamma(P, ny, nu, **kw)
                     times.append(time.perf_counter() - t0)
-                row[route] = float(np.median(times))
-                row[f"{route} solves"] = [dict(r) for r in log.records]
-                row[f"{route} rel_dev"] = None if ref is None else float(g / ref - 1.0)
-                log.records.clear()
-                log.kkt = True
+            row[route] = float(np.median(times))
+            row[f"{route} solves"] = _solve_rows(log)
+            row[f"{route} rel_dev"] = None if ref is None else float(g / ref - 1.0)
+            with sdp.record(problem_data=True) as log:
                 lmi.lmi_gamma(P, ny, nu, **kw)  # untimed: the KKT size of each solve
-                log.kkt = False
-                row[f"{route} kkt"] = [r.get("kkt") for r in log.records]
-            rows.append(row)
-            print(name, row["before"], row["after"], row["before rel_dev"], row["after rel_dev"], flush=True)
+            row[f"{route} kkt"] = [r.get("kkt") for r in _solve_rows(log)]
+        rows.append(row)
+        print(name, row["before"], row["after"], row["before rel_dev"], row["after rel_dev"], flush=True)
     return rows
 
 

@@ -79,6 +79,7 @@ from lpv_hinf.model.axis import AxisParameters  # noqa: E402
 from lpv_hinf.synthesis import hinf as hinf_mod  # noqa: E402
 from lpv_hinf.synthesis import lmi as lmi_mod  # noqa: E402
 from lpv_hinf.synthesis import reduce as reduce_mod  # noqa: E402
+from lpv_hinf.synthesis import sdp  # noqa: E402
 from lpv_hinf.synthesis.genplant import GeneralizedPlant  # noqa: E402
 from lpv_hinf.synthesis.hinf import minimal_plant, synthesize  # noqa: E402
 from lpv_hinf.synthesis.lmi import clear_problem_cache, hinfsyn_lmi, lmi_gamma  # noqa: E402
@@ -179,7 +180,8 @@ def patched(obj: Any, name: str, value: Any) -> Iterator[None]:
 
 
 class SolveSpy:
-    """Wraps ``lpv_hinf.synthesis.lmi._solve``: per conic solve, cvxpy's compile time and the solver's time.
+    """Every conic solve of this process (``lpv_hinf.synthesis.sdp.record``): cvxpy's compile
+    time and the solver's time per solve.
 
     ``problem.compilation_time`` is cvxpy's ``get_problem_data`` (canonicalization, or
     only the Parameter update of an already compiled problem) and
@@ -187,40 +189,36 @@ class SolveSpy:
     """
 
     def __init__(self) -> None:
-        self.records: list[dict[str, Any]] = []
-        self._orig = lmi_mod._solve
+        # recording for the whole run: the context is entered once and left at exit
+        self._ctx = sdp.record()
+        self._log = self._ctx.__enter__()
 
-    def __call__(self, problem: Any, solver: str, options: dict[str, Any]) -> float:
-        t0 = time.perf_counter()
-        raised = True
-        try:
-            out = self._orig(problem, solver, options)
-            raised = False
-            return out
-        finally:
-            wall = time.perf_counter() - t0
-            st = problem.solver_stats
-            compile_s = float(problem.compilation_time or 0.0)
-            if raised or st is None or st.solve_time is None:
+    @property
+    def records(self) -> list[dict[str, Any]]:
+        out = []
+        for r in self._log:
+            compile_s = r.compile_seconds if math.isfinite(r.compile_seconds) else 0.0
+            if r.failed or not math.isfinite(r.solver_seconds):
                 # no statistics of this solve (it raised, or the solver reports none): count its
                 # wall time after compilation as solver time
-                solver_s = max(0.0, wall - compile_s) if raised else 0.0
+                solver_s = max(0.0, r.seconds - compile_s) if r.failed else 0.0
             else:
-                solver_s = float(st.solve_time)
-            self.records.append(
+                solver_s = r.solver_seconds
+            out.append(
                 {
-                    "solver": solver,
-                    "wall_s": wall,
+                    "solver": r.solver,
+                    "wall_s": r.seconds,
                     "compile_s": compile_s,
                     "solver_s": solver_s,
-                    "iterations": None if st is None or raised else st.num_iters,
-                    "status": "raised" if raised else problem.status,
-                    "size": problem.size_metrics.num_scalar_variables,
+                    "iterations": r.iterations,
+                    "status": "raised" if r.failed else r.status,
+                    "size": r.variables,
                 }
             )
+        return out
 
     def mark(self) -> int:
-        return len(self.records)
+        return len(self._log)
 
     def since(self, mark: int) -> dict[str, Any]:
         """Sums over the solves recorded after ``mark``."""
@@ -236,9 +234,6 @@ class SolveSpy:
 
 
 SPY = SolveSpy()
-lmi_mod._solve = (
-    SPY  # the LMI code looks _solve up at call time: every conic solve of this process is recorded
-)
 
 
 # ---------------------------------------------------------------------------
