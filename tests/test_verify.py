@@ -407,6 +407,42 @@ def test_box_and_delay(tmp_path, axis):
     assert V.delay_check(axis, hot, Cp, TS)["velocity_radius"] > 1
 
 
+def test_box_figures_agree_with_the_full_loop_evaluation(axis):
+    """BoxLoopFigures (the box search's evaluator) against _robust_eval (loops.py closed loops and the
+    checked disk margin, AB13DD reconciled with a sweep): radii to 1e-10, disk margins to 1e-8
+    relative, on plants spread over the default box, for the PI / P pair, a higher-order velocity
+    controller (PI, lead, low-pass) with a velocity prefilter, and a loop unstable in part of the box."""
+    from lpv_hinf.analysis.box_figures import BoxLoopFigures
+
+    Cp = sos_ss(discretize(control.tf([KPP], [1.0]), TS), TS)
+    lead = control.tf([1 / 40.0, 1.0], [1 / 400.0, 1.0])
+    rich = control.series(pi_controller(KP, KI), lead, control.tf([3000.0**2], [1.0, 4200.0, 3000.0**2]))
+    Cr = sos_ss(discretize(rich, TS), TS)
+    Fv = sos_ss(discretize(control.tf([1.0], [0.02, 1.0]), TS), TS)
+    cases = [(sos_ss(_sections(KP, KI), TS), None), (Cr, Fv), (sos_ss(_sections(KP * 40, KI), TS), None)]
+    rng = np.random.default_rng(3)
+    unstable = 0
+    for Cv, F in cases:
+        fig = BoxLoopFigures(Cv, Cp, TS, F)
+        corners = [[0.0, 0.0, 0.0], [1.0, -1.0, 1.0], [-1.0, 1.0, -1.0]]
+        for x in np.vstack([corners, rng.uniform(-1, 1, (4, 3))]):
+            ax = axis.with_(
+                link_inertia=axis.link_inertia * (1 + 0.3 * x[0]),
+                stiffness=axis.stiffness * (1 + 0.2 * x[1]),
+                motor_inertia=axis.motor_inertia * (1 + 0.2 * x[2]),
+            )
+            fast, full = fig(ax), V._robust_eval(ax, Cv, Cp, TS, F)
+            for loop in ("velocity", "position"):
+                r = full[f"{loop}_radius"]
+                assert fast[f"{loop}_radius"] == pytest.approx(r, abs=1e-10)
+                if r < 1.0:
+                    assert fast[f"{loop}_disk_margin"] == pytest.approx(full[f"{loop}_disk_margin"], rel=1e-8)
+                else:
+                    unstable += 1
+                    assert fast[f"{loop}_disk_margin"] == 0.0 == full[f"{loop}_disk_margin"]
+    assert unstable > 0  # the hot controller leaves the stable region somewhere in the box
+
+
 def test_box_failure_named_by_verify(tmp_path, axis):
     path = make_table(tmp_path / "hot.h5", axis, kp=KP * 40, jl=(1547.0,), stiff=(2.4e6,))
     relax = (

@@ -790,6 +790,13 @@ def box_search(
     stable, ``1 - spectral radius`` (negative) once one is unstable.  The search
     stops at the first unstable sample, which already decides the check.
 
+    The search evaluates the plants with
+    :class:`~lpv_hinf.analysis.box_figures.BoxLoopFigures` (the same radii and
+    disk margins to about 1e-9, with the controller parts computed once); the
+    worst plant it finds is then re-measured with the full computation (the loops
+    of :mod:`lpv_hinf.analysis.loops`, the checked disk margin), and that is
+    what is returned (``screening_score``: the search's own value there).
+
     Returns
     -------
     dict
@@ -797,6 +804,8 @@ def box_search(
         relative offsets), the two disk margins and radii there, ``evaluations``.
     """
     from scipy.optimize import minimize
+
+    from .box_figures import BoxLoopFigures
 
     names = list(box.relative)
     if not names:
@@ -806,6 +815,7 @@ def box_search(
     nominal = axis.as_dict()
     half = np.array([box.relative[n] for n in names])
     cache: dict[tuple[float, ...], tuple[float, str, dict[str, float]]] = {}
+    figures = BoxLoopFigures(Cv, Cp, Ts, Fv)
 
     def axis_of(x: np.ndarray) -> AxisParameters:
         ch = {n: nominal[n] * (1.0 + h * float(xi)) for n, h, xi in zip(names, half, x)}
@@ -814,7 +824,7 @@ def box_search(
     def evaluate(x: np.ndarray) -> tuple[float, str, dict[str, float]]:
         key = tuple(np.round(np.clip(x, -1, 1), 12))
         if key not in cache:
-            ev = _robust_eval(axis_of(np.array(key)), Cv, Cp, Ts, Fv)
+            ev = figures(axis_of(np.array(key)))
             s, loop = _score(ev)
             cache[key] = (s, loop, ev)
         return cache[key]
@@ -843,8 +853,10 @@ def box_search(
             if r[0] < worst[0]:
                 worst_x, worst = np.array(key), r
         optimizer["end_score"] = worst[0]
-    s, loop, ev = worst
+    screening = worst[0]
     ax_w = axis_of(worst_x)
+    ev = _robust_eval(ax_w, Cv, Cp, Ts, Fv)  # the reported numbers: the full computation
+    s, loop = _score(ev)
     return {
         "worst_score": s,
         "worst_loop": loop,
@@ -856,6 +868,7 @@ def box_search(
         **ev,
         "evaluations": len(cache),
         "optimizer": optimizer,
+        "screening_score": screening,
     }
 
 
