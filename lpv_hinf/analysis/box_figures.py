@@ -17,7 +17,7 @@ controller parts done once:
   frequency responses: the controllers' responses on a fixed grid are computed
   once, the plant's (four states) per evaluation, plus points packed around every
   lightly damped closed-loop pole (where the peak of ``|S|`` sits) and a
-  golden-section refinement of the largest local maxima.
+  safeguarded parabolic refinement of the largest local maxima.
 
 The figures agree with the full computation to about 1e-9 (tests/test_verify.py);
 the box search uses them to find the worst plant and then re-measures that plant
