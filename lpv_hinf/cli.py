@@ -142,6 +142,19 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument(
         "--quick", action="store_true", help="skip the slow checks (uncertainty box, moving parameter)"
     )
+    v.add_argument(
+        "--workers",
+        type=int,
+        default=2,
+        help="parallel worker processes (default 2; 1: all in this process); same results either way",
+    )
+    v.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        default=None,
+        help="run the points on a dask.distributed cluster (as for schedule; its workers must be able "
+        "to read TABLE.h5 at the same path); needs lpv_hinf[dask]",
+    )
     _add_robot_commands(sub)
     return p
 
@@ -265,11 +278,29 @@ def _schedule(args: argparse.Namespace) -> int:
 
 
 def _verify(args: argparse.Namespace) -> int:
+    from contextlib import nullcontext
+
     from .analysis.verify import run_verify
 
-    return run_verify(
-        args.table, refine=args.refine, report=args.report, config=args.config, quick=args.quick
-    )
+    if args.dask is None and args.workers == 1:
+        ctx = nullcontext(None)
+    else:
+        from .workflow.executors import make_executor
+
+        if args.dask is None:
+            ctx = make_executor("process", workers=args.workers)
+        else:
+            address = None if args.dask == "local" else args.dask
+            ctx = make_executor("dask", workers=args.workers, address=address)
+    with ctx as executor:
+        return run_verify(
+            args.table,
+            refine=args.refine,
+            report=args.report,
+            config=args.config,
+            quick=args.quick,
+            executor=executor,
+        )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -522,6 +522,41 @@ def test_moving_parameter_deterministic_with_figure(tmp_path, pi_path):
     assert p.stat().st_size > 10000
 
 
+def test_parallel_run_gives_the_sequential_result(tmp_path, axis):
+    """verify_table on a process pool (the schedule's executor, two workers) and in-process give
+    the same verify.json (every number, every check, in the same order; only the timings differ) and
+    the same moving-parameter time series.  One node's velocity controller has its sign flipped
+    (unstable there and in the box around it), the box search and the moving cases run, and so do
+    both PI yardsticks."""
+    from lpv_hinf.workflow.executors import make_executor
+
+    def flip(idx, s):
+        if idx == (2, 1):
+            s = s.copy()
+            s[0, :3] *= -1.0
+        return s
+
+    jl, stiff = (1300.0, 1800.0, 2300.0), (2.0e6, 2.8e6)
+    path = make_table(tmp_path / "par.h5", axis, jl=jl, stiff=stiff, gamma_factor=1.02, mutate=flip)
+    cfg = dataclasses.replace(V.load_config(cfg_file(tmp_path)), baseline=True)
+    seq = V.verify_table(path, refine=2, config=cfg, progress=False)
+    with make_executor("process", workers=2) as ex:
+        par = V.verify_table(path, refine=2, config=cfg, progress=False, executor=ex)
+    a, b = seq.to_json(), par.to_json()
+    for d in (a, b):
+        d.pop("elapsed_s")
+    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+    assert [c.as_dict() for c in seq.checks] == [c.as_dict() for c in par.checks]
+    assert {"grid", "mesh", "box", "delay", "moving", "baseline"} <= {
+        c.name.split("/")[0] for c in seq.checks
+    }
+    assert not seq.passed and any(c.name == "grid/velocity/stable" for c in seq.failed)
+    assert all("baseline" in r for r in a["grid"] if r.get("metrics"))
+    for name, case in seq.moving["cases"].items():
+        for sig, x in case["series"].items():
+            assert np.array_equal(x, par.moving["cases"][name]["series"][sig], equal_nan=True), (name, sig)
+
+
 def test_moving_parameter_failure(tmp_path, axis):
     def flip(idx, s):
         s = s.copy()

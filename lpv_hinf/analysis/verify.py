@@ -121,6 +121,8 @@ __all__ = [
     "delay_check",
     "simulate_cascade",
     "moving_parameter",
+    "moving_plan",
+    "moving_case",
     "moving_checks",
     "baseline_at",
     "verify_table",
@@ -1184,6 +1186,24 @@ def moving_parameter(
         ``{"skipped": reason}`` or ``{"mapping": ..., "cases": {name: {"metrics": ...,
         "series": ...}}}``.
     """
+    plan = moving_plan(schedule, settings)
+    if "skipped" in plan:
+        return plan
+    out = {"mapping": plan["mapping"], "cases": {}}
+    for case in _progress(plan["cases"], "moving parameter", progress):
+        out["cases"][case[0]] = moving_case(schedule, plant, settings, case)
+    return out
+
+
+def moving_plan(schedule: Schedule, settings: MovingSettings) -> dict[str, Any]:
+    """The cases of :func:`moving_parameter` without running them.
+
+    Returns
+    -------
+    dict
+        ``{"skipped": reason}``, or ``{"mapping": ..., "cases": [(name, t, params), ...]}``
+        with the time grid and the scheduling parameters along it per case.
+    """
     names = schedule.parameter_names
     if "link_inertia" not in names:
         return {"skipped": "link_inertia is not a scheduling parameter of this table"}
@@ -1204,30 +1224,39 @@ def moving_parameter(
     ts = Ts * np.arange(int(round(settings.sweep_duration / Ts)) + 1)
     cases["sweep"] = (ts, triangle(ts, lo, hi, rate))
     cases["fast"] = (ts, triangle(ts, lo, hi, rate * settings.fast_factor))
-    out: dict[str, Any] = {
-        "mapping": {
-            "arm": arm["arm"],
-            "arm_path": arm["arm_path"],
-            "arm_inertia_range": [arm["min"], arm["max"]],
-            "arm_rate_bound": arm["rate"],
-            "table_inertia_range": [lo, hi],
-            "scale": scale,
-            "rate_bound": rate,
-            "fast_rate": rate * settings.fast_factor,
-            "other_parameters": {n: v for n, v in mids.items() if n != "link_inertia"},
-        },
-        "cases": {},
+    mapping = {
+        "arm": arm["arm"],
+        "arm_path": arm["arm_path"],
+        "arm_inertia_range": [arm["min"], arm["max"]],
+        "arm_rate_bound": arm["rate"],
+        "table_inertia_range": [lo, hi],
+        "scale": scale,
+        "rate_bound": rate,
+        "fast_rate": rate * settings.fast_factor,
+        "other_parameters": {n: v for n, v in mids.items() if n != "link_inertia"},
     }
-    for name, (tt, jl) in _progress(list(cases.items()), "moving parameter", progress):
+    plan = []
+    for name, (tt, jl) in cases.items():
         params = {n: (jl if n == "link_inertia" else np.full(tt.size, mids[n])) for n in names}
-        ref = reference_pattern(tt, settings.period, settings.amplitude, settings.ramp_time)
-        try:
-            sim = simulate_cascade(schedule, plant, tt, params, ref)
-        except LpvHinfError as exc:  # e.g. the path needs a failed grid point
-            out["cases"][name] = {"error": str(exc), "metrics": {"finite": False, "growth": math.inf}}
-            continue
-        out["cases"][name] = {"metrics": moving_metrics(sim, settings.period), "series": sim}
-    return out
+        plan.append((name, tt, params))
+    return {"mapping": mapping, "cases": plan}
+
+
+def moving_case(
+    schedule: Schedule,
+    plant: PlantModel,
+    settings: MovingSettings,
+    case: tuple[str, np.ndarray, Mapping[str, np.ndarray]],
+) -> dict[str, Any]:
+    """One case ``(name, t, params)`` of :func:`moving_plan`: ``{"metrics": ..., "series": ...}``
+    (``{"error": ..., "metrics": ...}`` when the path needs a failed grid point)."""
+    _, tt, params = case
+    ref = reference_pattern(tt, settings.period, settings.amplitude, settings.ramp_time)
+    try:
+        sim = simulate_cascade(schedule, plant, tt, params, ref)
+    except LpvHinfError as exc:  # e.g. the path needs a failed grid point
+        return {"error": str(exc), "metrics": {"finite": False, "growth": math.inf}}
+    return {"metrics": moving_metrics(sim, settings.period), "series": sim}
 
 
 def moving_checks(moving: Mapping[str, Any], th: Thresholds, settings: MovingSettings) -> list[Check]:
@@ -1576,6 +1605,294 @@ def _worst_point(checks: Iterable[Check]) -> dict[str, Any]:
     }
 
 
+# ---------------------------------------------------------------------------
+# work units: one grid point, one mesh point, one box, one PI baseline, one moving case
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Job:
+    """What a worker process needs to rebuild a run's context: the table file and the config.
+
+    ``stamp`` (modification time and size of the file) makes a worker read a
+    rewritten table again instead of using the one it has.
+    """
+
+    table_path: str
+    stamp: tuple[int, int]
+    config: VerifyConfig
+
+    @property
+    def key(self) -> tuple[str, tuple[int, int], str]:
+        return (self.table_path, self.stamp, json.dumps(self.config.as_dict(), sort_keys=True))
+
+
+class _Context:
+    """The table read back once per process, with what every work unit needs from it."""
+
+    def __init__(self, table: ScheduleTable, cfg: VerifyConfig) -> None:
+        self.table = table
+        self.cfg = cfg
+        self.th = cfg.thresholds
+        self.schedule = Schedule.from_table(table, validate=False)
+        self.plant = PlantModel(table)
+        self.Ts = table.sample_time
+        self.status = np.asarray(table.status)
+        self.why_not = gamma_availability(table)
+        self.gamma_loops = tuple(lp for lp in _LOOPS if not self.why_not[lp])
+        self.continuous = all(has_continuous(table, lp) for lp in _LOOPS)
+        self.specs: Any = None
+        self.specs_error = ""
+        if cfg.baseline:
+            try:
+                self.specs = table_specs(table)
+            except LpvHinfError as exc:
+                self.specs_error = str(exc)
+
+
+_CONTEXTS: dict[tuple[str, tuple[int, int], str], _Context] = {}
+
+
+def _file_stamp(path: str | os.PathLike[str]) -> tuple[int, int]:
+    try:
+        st = os.stat(path)
+    except OSError:
+        return (0, 0)
+    return (int(st.st_mtime_ns), int(st.st_size))
+
+
+def _context(job: _Job) -> _Context:
+    """The context of ``job`` in this process (read from the file at the first use)."""
+    ctx = _CONTEXTS.get(job.key)
+    if ctx is None:
+        _CONTEXTS.clear()  # one run at a time per process: keep only the newest table
+        ctx = _CONTEXTS[job.key] = _Context(read_table(job.table_path), job.config)
+    return ctx
+
+
+def _run_chunk(fn: Any, job: _Job, items: list[Any]) -> list[Any]:
+    """Run the work unit ``fn(context, item)`` on every item of a chunk (in a worker or in-process)."""
+    ctx = _context(job)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        return [fn(ctx, item) for item in items]
+
+
+def _chunks(items: list[Any], size: int) -> list[list[Any]]:
+    return [items[i : i + size] for i in range(0, len(items), size)]
+
+
+def _chunk_size(n: int) -> int:
+    """Items per task: a few per task for long lists (less overhead), one for short ones."""
+    return max(1, min(8, n // 64))
+
+
+def _map_units(
+    fn: Any,
+    job: _Job,
+    items: list[Any],
+    desc: str,
+    progress: bool,
+    executor: Any = None,
+    *,
+    unit: str = "pt",
+) -> list[Any]:
+    """``[fn(context, item) for item in items]``, on ``executor`` when given, in the items' order.
+
+    The progress bar advances as chunks finish (in any order); the results are
+    put back in the order of ``items``, so a parallel run returns exactly what
+    the sequential one does.
+    """
+    if not items:
+        return []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(items), desc=desc, unit=unit, file=sys.stderr)
+    try:
+        if executor is None:
+            out: list[Any] = []
+            for chunk in _chunks(items, 1):
+                out += _run_chunk(fn, job, chunk)
+                if bar is not None:
+                    bar.update(len(chunk))
+            return out
+        import concurrent.futures as cf
+
+        chunks = _chunks(items, _chunk_size(len(items)))
+        futures = {executor.submit(_run_chunk, fn, job, chunk): i for i, chunk in enumerate(chunks)}
+        done: dict[int, list[Any]] = {}
+        try:
+            for fut in cf.as_completed(futures):
+                i = futures[fut]
+                done[i] = fut.result()
+                if bar is not None:
+                    bar.update(len(chunks[i]))
+        except BaseException:
+            for fut in futures:
+                fut.cancel()
+            raise
+        return [r for i in range(len(chunks)) for r in done[i]]
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _grid_unit(ctx: _Context, pt: Point) -> tuple[dict[str, Any], list[Check]]:
+    """Every check at one grid point: discrete and continuous loops, gamma, delay."""
+    table, th, Ts = ctx.table, ctx.th, ctx.Ts
+    idx = pt.index
+    axis = ctx.plant.at_index(idx)
+    far = f_ar_hz(axis)
+    checks: list[Check] = []
+    rec: dict[str, Any] = {"point": pt.as_dict(), "f_ar_hz": far, "status": int(ctx.status[idx])}
+    if ctx.status[idx] != 0:
+        reason = str(table.status_reason[idx])
+        rec["status_reason"] = reason
+        checks.append(Check("grid/status", pt, 1.0, 0.0, "<=", False, note=f"design failed: {reason}"))
+        return rec, checks
+    Cv, Cp = _controllers(ctx.schedule, pt.params)
+    Fv, Fp = _prefilters(ctx.schedule, pt.params)
+    rec["metrics"], cs = _evaluate_point(
+        "grid", pt, axis, Cv, Cp, Ts, far, th, th.link_settling_grid, prefilters=(Fv, Fp)
+    )
+    checks += cs
+    if ctx.continuous:
+        try:
+            Kv, Kp = (continuous_controller(table, lp, idx) for lp in _LOOPS)
+            Fcv, Fcp = (continuous_prefilter(table, lp, idx) for lp in _LOOPS)
+        except LpvHinfError as exc:
+            checks.append(Check("continuous/controller", pt, math.nan, math.nan, "<=", False, note=str(exc)))
+        else:
+            rec["continuous_metrics"], cs = _evaluate_point(
+                "continuous",
+                pt,
+                axis,
+                Kv,
+                Kp,
+                None,
+                far,
+                th,
+                th.link_settling_grid,
+                nyquist=math.pi / Ts,
+                prefilters=(Fcv, Fcp),
+            )
+            checks += cs
+    if ctx.gamma_loops:
+        try:
+            g = gamma_recheck(table, idx, ctx.gamma_loops)
+        except (LpvHinfError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            checks.append(Check("grid/gamma", pt, math.nan, 1 + th.gamma_rtol, "<=", False, note=str(exc)))
+        else:
+            checked = dict(g)
+            for lp in _LOOPS:  # a loop without the data: NaN numbers and the reason
+                if lp not in g:
+                    nan = math.nan
+                    g[lp] = {"gamma": nan, "gamma_opt": nan, "norm": nan, "ratio": nan}
+                    g[lp]["not_available"] = ctx.why_not[lp]
+            rec["gamma"] = g
+            for lp, gl in checked.items():
+                r = gl["ratio"]
+                note = f"||T_wz|| = {_fmt(gl['norm'])}, gamma = {_fmt(gl['gamma'])}"
+                if not math.isfinite(gl["norm"]):
+                    note += " (closed loop of the stored plant and controller unstable)"
+                ok = bool(np.isfinite(r) and r <= 1 + th.gamma_rtol)
+                checks.append(Check(f"grid/{lp}/gamma_ratio", pt, r, 1 + th.gamma_rtol, "<=", ok, note=note))
+    d = delay_check(axis, Cv, Cp, Ts, Fv)
+    rec["delay"] = d
+    for lp in _LOOPS:
+        rho = d[f"{lp}_radius"]
+        checks.append(Check(f"delay/{lp}/stable", pt, rho, 1.0, "stable", rho < 1.0))
+        if rho < 1.0:
+            dm = d[f"{lp}_disk_margin"]
+            ok = dm >= th.delay_disk_margin
+            checks.append(Check(f"delay/{lp}/disk_margin", pt, dm, th.delay_disk_margin, ">=", ok))
+    return rec, checks
+
+
+def _mesh_unit(ctx: _Context, pt: Point) -> tuple[dict[str, Any], list[Check]]:
+    """The loop checks at one mesh point (interpolated controllers, the plant at the point)."""
+    rec: dict[str, Any] = {"point": pt.as_dict()}
+    axis = ctx.plant.at(pt.params)
+    far = f_ar_hz(axis)
+    rec["f_ar_hz"] = far
+    try:
+        Cv, Cp = _controllers(ctx.schedule, pt.params)
+        pf = _prefilters(ctx.schedule, pt.params)
+    except LpvHinfError as exc:  # the cell needs a failed grid point
+        rec["error"] = str(exc)
+        return rec, []
+    th = ctx.th
+    rec["metrics"], checks = _evaluate_point(
+        "mesh", pt, axis, Cv, Cp, ctx.Ts, far, th, th.link_settling_mesh, prefilters=pf
+    )
+    return rec, checks
+
+
+def _box_unit(ctx: _Context, pt: Point) -> tuple[dict[str, Any], list[Check]]:
+    """The uncertainty-box search around one grid point and its checks."""
+    Cv, Cp = _controllers(ctx.schedule, pt.params)
+    Fv = _prefilters(ctx.schedule, pt.params)[0]
+    b = box_search(ctx.plant.at_index(pt.index), Cv, Cp, ctx.Ts, ctx.cfg.box, Fv)
+    rho = max(b["velocity_radius"], b["position_radius"])
+    checks = [Check("box/stable", pt, rho, 1.0, "stable", bool(b["stable"]), note=_box_note(b))]
+    if b["stable"]:
+        lim = ctx.th.box_disk_margin
+        ok = b["worst_score"] >= lim
+        checks.append(Check("box/disk_margin", pt, b["worst_score"], lim, ">=", ok, note=_box_note(b)))
+    return b, checks
+
+
+def _moving_unit(ctx: _Context, case: tuple[str, np.ndarray, Mapping[str, np.ndarray]]) -> dict[str, Any]:
+    return moving_case(ctx.schedule, ctx.plant, ctx.cfg.moving, case)
+
+
+def _baseline_unit(
+    ctx: _Context, item: tuple[Point, float, dict[str, Any] | None, dict[str, Any]]
+) -> tuple[dict[str, Any], dict[str, Any] | None, list[Check], dict[str, Any]]:
+    """Both PI yardsticks at one grid point: ``(baseline, robust_baseline, checks, cache entries)``.
+
+    ``item``: the point, its anti-resonance [Hz], the metrics record of the
+    schedule's continuous loops there (None when the table has none) and the
+    cached gains (read; the tuned ones are returned as new cache entries).
+    """
+    pt, far, cont, cache_in = item
+    cache = dict(cache_in)
+    th, Ts = ctx.th, ctx.Ts
+    axis = ctx.plant.at_index(pt.index)
+    try:
+        gains, Cv, Cp = baseline_at(axis, Ts, ctx.specs, cache=cache)
+    except LpvHinfError as exc:
+        return {"error": str(exc)}, None, [], _new_entries(cache, cache_in)
+    mrec, checks = _evaluate_point(
+        "baseline", pt, axis, Cv, Cp, Ts, far, th, th.link_settling_grid, informational=True
+    )
+    base = {"gains": gains, "metrics": mrec}
+    # the robust PI at the schedule's own damping, disk margin and noise gain (of the
+    # continuous loop, the domain the PI search works in)
+    if not cont:
+        return (
+            base,
+            {"error": "needs the continuous controllers in the table"},
+            checks,
+            _new_entries(cache, cache_in),
+        )
+    try:
+        hv = cont["velocity"]
+        rgains, Crv = robust_baseline_at(axis, Ts, hv, cache=cache)
+        rrec, _ = _evaluate_point(
+            "robust_pi", pt, axis, Crv, Cp, Ts, far, th, th.link_settling_grid, informational=True
+        )
+        robust = {"gains": rgains, "metrics": rrec}
+    except (LpvHinfError, KeyError, TypeError, ArithmeticError) as exc:
+        robust = {"error": str(exc)}
+    return base, robust, checks, _new_entries(cache, cache_in)
+
+
+def _new_entries(cache: Mapping[str, Any], before: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in cache.items() if k not in before or before[k] != v}
+
+
 def verify_table(
     table_path: str | os.PathLike[str],
     *,
@@ -1584,6 +1901,7 @@ def verify_table(
     quick: bool = False,
     baseline_cache: dict[str, Any] | None = None,
     progress: bool = True,
+    executor: Any = None,
 ) -> VerifyResult:
     """Run every check on the table at ``table_path`` (read back from disk).
 
@@ -1601,6 +1919,13 @@ def verify_table(
         Tuned PI gains by point (read and updated).
     progress : bool
         Show tqdm progress bars (on a terminal).
+    executor : concurrent.futures.Executor, optional
+        Where the grid points, mesh points, boxes, PI baselines and moving-parameter
+        cases run (a process pool or a dask client's executor; its workers read the
+        table from ``table_path``).  None: one after the other in this process.
+        The result is the same either way: every work unit is a function of the
+        table, the config and its point alone, and the results are collected in
+        the points' order.
 
     Raises
     ------
@@ -1613,22 +1938,18 @@ def verify_table(
         raise LpvHinfError(f"--refine must be an integer >= 1, got {refine!r}")
     refine = int(refine)
     cfg = config or load_config()
-    th = cfg.thresholds
     table = read_table(table_path)
-    schedule = Schedule.from_table(table, validate=False)
-    plant = PlantModel(table)
-    Ts = table.sample_time
+    job = _Job(str(Path(table_path).resolve()), _file_stamp(table_path), cfg)
+    _CONTEXTS.clear()
+    ctx = _CONTEXTS[job.key] = _Context(table, cfg)
+    schedule = ctx.schedule
     res = VerifyResult(str(table_path), table, cfg, refine, quick)
-    status = np.asarray(table.status)
     t0 = time.perf_counter()
 
-    why_not = gamma_availability(table)
-    gamma_loops = tuple(lp for lp in _LOOPS if not why_not[lp])
     for lp in _LOOPS:
-        if why_not[lp]:
-            res.notes.append(f"gamma re-check of the {lp} loop not available: {why_not[lp]}")
-    continuous = all(has_continuous(table, lp) for lp in _LOOPS)
-    if not continuous:
+        if ctx.why_not[lp]:
+            res.notes.append(f"gamma re-check of the {lp} loop not available: {ctx.why_not[lp]}")
+    if not ctx.continuous:
         res.notes.append(
             "continuous loops not checked: the table has no delivered continuous controllers "
             "(<loop>/continuous_zeros, _poles, _gain)"
@@ -1636,7 +1957,7 @@ def verify_table(
     for lp in _LOOPS:
         if schedule.has_prefilter(lp):
             res.notes.append(f"{lp} loop: reference response checked with the table's prefilter")
-            if continuous and f"{lp}/prefilter_continuous_gain" not in table.point_data:
+            if ctx.continuous and f"{lp}/prefilter_continuous_gain" not in table.point_data:
                 res.notes.append(
                     f"{lp} loop: the table has a discrete prefilter but no continuous one "
                     f"({lp}/prefilter_continuous_*); the continuous loops' reference response is "
@@ -1644,117 +1965,20 @@ def verify_table(
                 )
 
     # 1. grid points ------------------------------------------------------
-    node_ctrl: dict[tuple[int, ...], tuple[control.StateSpace, control.StateSpace]] = {}
-    node_pf: dict[tuple[int, ...], tuple[control.StateSpace | None, control.StateSpace | None]] = {}
-    for pt in _progress(grid_point_list(table), "grid points", progress):
-        idx = pt.index
-        axis = plant.at_index(idx)
-        far = f_ar_hz(axis)
-        rec: dict[str, Any] = {"point": pt.as_dict(), "f_ar_hz": far, "status": int(status[idx])}
-        if status[idx] != 0:
-            reason = str(table.status_reason[idx])
-            rec["status_reason"] = reason
-            res.checks.append(
-                Check("grid/status", pt, 1.0, 0.0, "<=", False, note=f"design failed: {reason}")
-            )
-            res.grid.append(rec)
-            continue
-        Cv, Cp = _controllers(schedule, pt.params)
-        Fv, Fp = _prefilters(schedule, pt.params)
-        node_ctrl[idx] = (Cv, Cp)
-        node_pf[idx] = (Fv, Fp)
-        rec["metrics"], checks = _evaluate_point(
-            "grid", pt, axis, Cv, Cp, Ts, far, th, th.link_settling_grid, prefilters=(Fv, Fp)
-        )
-        res.checks += checks
-        if continuous:
-            try:
-                Kv, Kp = (continuous_controller(table, lp, idx) for lp in _LOOPS)
-                Fcv, Fcp = (continuous_prefilter(table, lp, idx) for lp in _LOOPS)
-            except LpvHinfError as exc:
-                res.checks.append(
-                    Check("continuous/controller", pt, math.nan, math.nan, "<=", False, note=str(exc))
-                )
-            else:
-                rec["continuous_metrics"], checks = _evaluate_point(
-                    "continuous",
-                    pt,
-                    axis,
-                    Kv,
-                    Kp,
-                    None,
-                    far,
-                    th,
-                    th.link_settling_grid,
-                    nyquist=math.pi / Ts,
-                    prefilters=(Fcv, Fcp),
-                )
-                res.checks += checks
-        if gamma_loops:
-            try:
-                with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-                    g = gamma_recheck(table, idx, gamma_loops)
-            except (LpvHinfError, ArithmeticError, np.linalg.LinAlgError) as exc:
-                res.checks.append(
-                    Check("grid/gamma", pt, math.nan, 1 + th.gamma_rtol, "<=", False, note=str(exc))
-                )
-            else:
-                checked = dict(g)
-                for lp in _LOOPS:  # a loop without the data: NaN numbers and the reason
-                    if lp not in g:
-                        nan = math.nan
-                        g[lp] = {"gamma": nan, "gamma_opt": nan, "norm": nan, "ratio": nan}
-                        g[lp]["not_available"] = why_not[lp]
-                rec["gamma"] = g
-                for lp, gl in checked.items():
-                    r = gl["ratio"]
-                    note = f"||T_wz|| = {_fmt(gl['norm'])}, gamma = {_fmt(gl['gamma'])}"
-                    if not math.isfinite(gl["norm"]):
-                        note += " (closed loop of the stored plant and controller unstable)"
-                    ok = bool(np.isfinite(r) and r <= 1 + th.gamma_rtol)
-                    res.checks.append(
-                        Check(f"grid/{lp}/gamma_ratio", pt, r, 1 + th.gamma_rtol, "<=", ok, note=note)
-                    )
-        d = delay_check(axis, Cv, Cp, Ts, Fv)
-        rec["delay"] = d
-        for lp in _LOOPS:
-            rho = d[f"{lp}_radius"]
-            res.checks.append(Check(f"delay/{lp}/stable", pt, rho, 1.0, "stable", rho < 1.0))
-            if rho < 1.0:
-                dm = d[f"{lp}_disk_margin"]
-                res.checks.append(
-                    Check(
-                        f"delay/{lp}/disk_margin",
-                        pt,
-                        dm,
-                        th.delay_disk_margin,
-                        ">=",
-                        dm >= th.delay_disk_margin,
-                    )
-                )
+    grid_points = grid_point_list(table)
+    for rec, checks in _map_units(_grid_unit, job, grid_points, "grid points", progress, executor):
         res.grid.append(rec)
+        res.checks += checks
+    with_controller = [p for p, r in zip(grid_points, res.grid) if r["status"] == 0]
     res.elapsed["grid"] = time.perf_counter() - t0
 
     # 2. between grid points -----------------------------------------------
     t1 = time.perf_counter()
-    pts = mesh_points(table, refine)
-    for pt in _progress(pts, "mesh points", progress):
-        rec = {"point": pt.as_dict()}
-        axis = plant.at(pt.params)
-        far = f_ar_hz(axis)
-        rec["f_ar_hz"] = far
-        try:
-            Cv, Cp = _controllers(schedule, pt.params)
-            pf = _prefilters(schedule, pt.params)
-        except LpvHinfError as exc:  # the cell needs a failed grid point
-            rec["error"] = str(exc)
-            res.mesh.append(rec)
-            continue
-        rec["metrics"], checks = _evaluate_point(
-            "mesh", pt, axis, Cv, Cp, Ts, far, th, th.link_settling_mesh, prefilters=pf
-        )
-        res.checks += checks
+    for rec, checks in _map_units(
+        _mesh_unit, job, mesh_points(table, refine), "mesh points", progress, executor
+    ):
         res.mesh.append(rec)
+        res.checks += checks
     skipped = sum("error" in r for r in res.mesh)
     if skipped:
         res.notes.append(f"{skipped} mesh point(s) not checked: their cell needs a failed grid point")
@@ -1762,111 +1986,100 @@ def verify_table(
         res.notes.append("no mesh between grid points (--refine 1)")
     res.elapsed["mesh"] = time.perf_counter() - t1
 
-    # 3. uncertainty box -----------------------------------------------------
+    # 3. uncertainty box (the moving-parameter cases go to the workers first: the longest work) ---
     t2 = time.perf_counter()
+    plan: dict[str, Any] = {}
+    moving_futures: list[Any] = []
     if quick:
         res.notes.append("--quick: uncertainty-box search and moving-parameter simulation skipped")
     else:
+        if with_controller:
+            plan = moving_plan(schedule, cfg.moving)
+            if executor is not None and "cases" in plan:
+                moving_futures = [executor.submit(_run_chunk, _moving_unit, job, [c]) for c in plan["cases"]]
         by_index = {tuple(r["point"]["index"]): r for r in res.grid}
-        for pt in _progress(
-            [p for p in grid_point_list(table) if p.index in node_ctrl], "uncertainty box", progress
+        for pt, (b, checks) in zip(
+            with_controller,
+            _map_units(_box_unit, job, with_controller, "uncertainty box", progress, executor),
         ):
-            Cv, Cp = node_ctrl[pt.index]
-            b = box_search(plant.at_index(pt.index), Cv, Cp, Ts, cfg.box, node_pf[pt.index][0])
             by_index[pt.index]["box"] = b
-            rho = max(b["velocity_radius"], b["position_radius"])
-            res.checks.append(
-                Check("box/stable", pt, rho, 1.0, "stable", bool(b["stable"]), note=_box_note(b))
-            )
-            if b["stable"]:
-                res.checks.append(
-                    Check(
-                        "box/disk_margin",
-                        pt,
-                        b["worst_score"],
-                        th.box_disk_margin,
-                        ">=",
-                        b["worst_score"] >= th.box_disk_margin,
-                        note=_box_note(b),
-                    )
-                )
+            res.checks += checks
     res.elapsed["box"] = time.perf_counter() - t2
 
     # 4. moving parameter ---------------------------------------------------
     t3 = time.perf_counter()
     if quick:
         res.moving = {"skipped": "--quick"}
-    elif not node_ctrl:
+    elif not with_controller:
         res.moving = {"skipped": "no grid point with a controller"}
+    elif "skipped" in plan:
+        res.moving = dict(plan)
+        res.notes.append(f"moving-parameter simulation not run: {plan['skipped']}")
     else:
-        res.moving = moving_parameter(schedule, plant, cfg.moving, progress=progress)
-        if "skipped" in res.moving:
-            res.notes.append(f"moving-parameter simulation not run: {res.moving['skipped']}")
-        res.checks += moving_checks(res.moving, th, cfg.moving)
+        if moving_futures:
+            cases = _collect(moving_futures, "moving parameter", progress)
+        else:
+            cases = _map_units(_moving_unit, job, plan["cases"], "moving parameter", progress, unit="case")
+        res.moving = {"mapping": plan["mapping"], "cases": {c[0]: r for c, r in zip(plan["cases"], cases)}}
+        res.checks += moving_checks(res.moving, cfg.thresholds, cfg.moving)
     res.elapsed["moving"] = time.perf_counter() - t3
 
     # 6. baseline -----------------------------------------------------------
     t4 = time.perf_counter()
     if cfg.baseline:
-        try:
-            specs = table_specs(table)
-        except LpvHinfError as exc:
-            specs = None
-            res.notes.append(f"PI baseline tuned with specs derived per point: {exc}")
-        for rec in _progress([r for r in res.grid if r.get("metrics")], "PI baseline", progress):
-            p = rec["point"]
-            pt = Point("grid", tuple(p["index"]), p["params"])
-            axis = plant.at_index(pt.index)
-            try:
-                gains, Cv, Cp = baseline_at(axis, Ts, specs, cache=baseline_cache)
-            except LpvHinfError as exc:
-                rec["baseline"] = {"error": str(exc)}
-                continue
-            mrec, checks = _evaluate_point(
-                "baseline",
-                pt,
-                axis,
-                Cv,
-                Cp,
-                Ts,
-                rec["f_ar_hz"],
-                th,
-                th.link_settling_grid,
-                informational=True,
+        if ctx.specs_error:
+            res.notes.append(f"PI baseline tuned with specs derived per point: {ctx.specs_error}")
+        recs = [r for r in res.grid if r.get("metrics")]
+        cache_in = dict(baseline_cache) if baseline_cache is not None else {}
+        items = [
+            (
+                Point("grid", tuple(r["point"]["index"]), r["point"]["params"]),
+                r["f_ar_hz"],
+                r.get("continuous_metrics"),
+                cache_in,
             )
-            rec["baseline"] = {"gains": gains, "metrics": mrec}
+            for r in recs
+        ]
+        for rec, (base, robust, checks, entries) in zip(
+            recs, _map_units(_baseline_unit, job, items, "PI baseline", progress, executor)
+        ):
+            rec["baseline"] = base
+            if robust is not None:
+                rec["robust_baseline"] = robust
             res.checks += checks
-            # the robust PI at the schedule's own damping, disk margin and noise gain (of the
-            # continuous loop, the domain the PI search works in)
-            if not rec.get("continuous_metrics"):
-                rec["robust_baseline"] = {"error": "needs the continuous controllers in the table"}
-                continue
-            try:
-                hv = rec["continuous_metrics"]["velocity"]
-                rgains, Crv = robust_baseline_at(axis, Ts, hv, cache=baseline_cache)
-                rrec, _ = _evaluate_point(
-                    "robust_pi",
-                    pt,
-                    axis,
-                    Crv,
-                    Cp,
-                    Ts,
-                    rec["f_ar_hz"],
-                    th,
-                    th.link_settling_grid,
-                    informational=True,
-                )
-                rec["robust_baseline"] = {"gains": rgains, "metrics": rrec}
-            except (LpvHinfError, KeyError, TypeError, ArithmeticError) as exc:
-                rec["robust_baseline"] = {"error": str(exc)}
+            if baseline_cache is not None:
+                baseline_cache.update(entries)
+            for k, v in entries.items():
+                if not k.startswith("robust:"):
+                    _BASELINE_MEMO[k] = tuple(v)
         res.comparison = compare_baseline(res.grid)
         res.comparison_robust = compare_baseline(res.grid, key="robust_baseline", compared=COMPARED_ROBUST)
     else:
         res.notes.append("PI baseline not run (baseline.enabled = false)")
     res.elapsed["baseline"] = time.perf_counter() - t4
+
     res.worst = _worst_point(res.checks)
     res.elapsed["total"] = time.perf_counter() - t0
     return res
+
+
+def _collect(futures: list[Any], desc: str, progress: bool) -> list[Any]:
+    """The results of single-item chunk futures, in their order, with a progress bar."""
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(futures), desc=desc, unit="case", file=sys.stderr)
+    try:
+        out: list[Any] = []
+        for fut in futures:
+            out += fut.result()
+            if bar is not None:
+                bar.update(1)
+        return out
+    finally:
+        if bar is not None:
+            bar.close()
 
 
 def _evaluate_point(
@@ -1947,8 +2160,12 @@ def run_verify(
     report: str | os.PathLike[str] | None = None,
     config: str | os.PathLike[str] | None = None,
     quick: bool = False,
+    executor: Any = None,
 ) -> int:
     """``lpv-hinf verify``: run :func:`verify_table`, print the summary, write the report.
+
+    ``executor`` (a ``concurrent.futures.Executor``, made by the command line from
+    ``--workers`` / ``--dask``) runs the points in parallel; None runs them here.
 
     Returns
     -------
@@ -1977,7 +2194,9 @@ def run_verify(
                 cache = json.loads(cache_path.read_text())
             except (OSError, json.JSONDecodeError):
                 cache = {}
-    result = verify_table(table_path, refine=refine, config=cfg, quick=quick, baseline_cache=cache)
+    result = verify_table(
+        table_path, refine=refine, config=cfg, quick=quick, baseline_cache=cache, executor=executor
+    )
     print(summary_text(result))
     if rdir is not None:
         paths = write_report(result, rdir)
