@@ -39,17 +39,19 @@ from scipy.optimize import minimize
 from ..errors import LpvHinfError
 from ..model.axis import AxisParameters
 from ..synthesis.specs import TimeSpecs
-from .loops import position_loop, velocity_loop
+from .loops import velocity_loop
 from .metrics import (
     HORIZON_TIME_CONSTANTS,
     IAE_WINDOW,
     MAX_HORIZON,
     RECOVERY_FRACTION,
+    damping_of,
     disk_margin,
     load_metrics,
     noise_gain,
     simulate,
     step_metrics,
+    step_response,
     zeta_min,
 )
 
@@ -112,6 +114,90 @@ def _reference_cost(loop, ref: str, link: str, specs: TimeSpecs, zeta_floor: flo
     return itae / t_end + pen
 
 
+class _StepCost:
+    """The reference cost of :func:`_reference_cost` for the PI and P loops of one axis, fast.
+
+    The closed loops are assembled here from the axis's state matrices (the
+    same loops as :func:`~lpv_hinf.analysis.loops.velocity_loop` and
+    :func:`~lpv_hinf.analysis.loops.position_loop` with ``F = 1``), so a cost
+    evaluation is one eigendecomposition and one exact step response
+    (:func:`~lpv_hinf.analysis.metrics.step_response`) with no python-control
+    model built per evaluation.  The numbers equal those of :func:`_reference_cost`
+    on the loops of :mod:`lpv_hinf.analysis.loops` to rounding (tests/test_baseline.py).
+    """
+
+    def __init__(self, axis: AxisParameters, specs: TimeSpecs, zeta_floor: float, t_end: float) -> None:
+        from ..model.axis import axis_ss
+
+        G = axis_ss(axis)
+        self.A3, self.B3, self.C3 = (np.asarray(m, float) for m in (G.A, G.B, G.C))
+        self.Kr = axis.gear_ratio
+        self.specs, self.zeta_floor, self.t_end = specs, zeta_floor, t_end
+
+    def _cost(self, A: np.ndarray, b: np.ndarray, c_ref: np.ndarray, c_link: np.ndarray) -> float:
+        poles, V = np.linalg.eig(A)
+        if np.max(poles.real) >= 0:
+            return 1e6
+        h = 5e-4
+        t = np.arange(int(round(self.t_end / h)) + 1) * h
+        Cm = np.vstack([c_ref, c_link])
+        if np.linalg.cond(V) <= 1e6:  # the modal step response of metrics.step_response (exp - 1: faster)
+            vb = np.linalg.solve(V, b.astype(complex))
+            small = np.abs(poles) < 1e-14
+            with np.errstate(all="ignore"):
+                g = np.where(
+                    small[:, None],
+                    t[None, :],
+                    (np.exp(poles[:, None] * t[None, :]) - 1.0) / np.where(small, 1.0, poles)[:, None],
+                )
+            ym, yl = ((Cm @ V) * vb[None, :] @ g).real
+        else:
+            sys = control.ss(A, b.reshape(-1, 1), Cm, np.zeros((2, 1)))
+            ym, yl = step_response(sys, 0, t)
+        if not (np.all(np.isfinite(ym)) and np.all(np.isfinite(yl))):
+            return math.inf
+        itae = float(np.sum(t * np.abs(1.0 - yl)) * (t[1] - t[0]))
+        # overshoot about the reference 1 (as step_metrics)
+        om, ol = max(0.0, float(ym.max()) - 1.0), max(0.0, float(yl.max()) - 1.0)
+        z = float(np.min(damping_of(poles)[0]))
+        sp = self.specs
+        pen = 10.0 * max(0.0, ol - sp.overshoot) + 10.0 * max(0.0, om - sp.overshoot)
+        pen += 1.0 * max(0.0, self.zeta_floor - z)
+        return itae / self.t_end + pen
+
+    def velocity(self, kp: float, ki: float) -> float:
+        """Cost of the PI velocity loop ``u = kp (e + ki int e)``, ``e = r - omega_m``."""
+        A3, b3, C3 = self.A3, self.B3[:, 0], self.C3
+        cw = C3[0]
+        A = np.zeros((4, 4))
+        A[:3, :3] = A3 - kp * np.outer(b3, cw)
+        A[:3, 3] = kp * ki * b3
+        A[3, :3] = -cw
+        b = np.concatenate([kp * b3, [1.0]])
+        return self._cost(A, b, np.concatenate([cw, [0.0]]), np.concatenate([C3[1], [0.0]]))
+
+    def position(self, cv: tuple[np.ndarray, np.ndarray, np.ndarray, float], k: float) -> float:
+        """Cost of the position loop ``omega_ref = k (theta_ref - theta_m)`` around the velocity
+        controller ``cv = (A, B, C, D)``."""
+        Ac, Bc, Cc, Dc = cv
+        nc = Ac.shape[0]
+        A4 = np.zeros((4, 4))
+        A4[:3, :3] = self.A3
+        A4[3, :3] = self.C3[0]
+        b4 = np.concatenate([self.B3[:, 0], [0.0]])
+        cw = np.array([1.0, 0.0, 0.0, 0.0])
+        ct = np.array([0.0, 0.0, 0.0, 1.0])
+        e = -(k * ct + cw)  # e_v = k (theta_ref - theta_m) - omega_m, without the reference
+        A = np.zeros((4 + nc, 4 + nc))
+        A[:4, :4] = A4 + Dc * np.outer(b4, e)
+        A[:4, 4:] = np.outer(b4, Cc)
+        A[4:, :4] = np.outer(Bc, e)
+        A[4:, 4:] = Ac
+        b = k * np.concatenate([Dc * b4, Bc])
+        c_link = np.concatenate([[0.0, 0.0, -self.Kr, 1.0], np.zeros(nc)])
+        return self._cost(A, b, np.concatenate([ct, np.zeros(nc)]), c_link)
+
+
 @functools.lru_cache(maxsize=64)
 def tune_pi(
     axis: AxisParameters,
@@ -137,17 +223,11 @@ def tune_pi(
     if x0 is None:
         x0 = (wb * J / axis.torque_constant, wb / 10.0)
     t_end = max(1.0, 8.0 * specs.settling_time)
+    cost = _StepCost(axis, specs, zeta_floor, t_end)
 
     def f(x: np.ndarray) -> float:
         kp, ki = np.exp(x)
-        return _reference_cost(
-            velocity_loop(axis, pi_controller(kp, ki)),
-            "motor_velocity",
-            "link_velocity",
-            specs,
-            zeta_floor,
-            t_end,
-        )
+        return cost.velocity(float(kp), float(ki))
 
     res = minimize(
         f, np.log(x0), method="Nelder-Mead", options={"xatol": 1e-3, "fatol": 1e-6, "maxiter": 400}
@@ -161,17 +241,20 @@ def tune_position_p(
 ) -> tuple[float, float]:
     """Tune the proportional position gain around a closed velocity loop (1-D search)."""
     t_end = max(1.5, 20.0 * specs.settling_time)
+    cost = _StepCost(axis, specs, zeta_floor, t_end)
+    c = control.ss(Cv)
+    if c.isdtime(strict=True):
+        raise LpvHinfError("tune_position_p: the velocity controller must be continuous")
+    nc = c.nstates
+    cv = (
+        np.asarray(c.A, float).reshape(nc, nc),
+        np.asarray(c.B, float).reshape(nc),
+        np.asarray(c.C, float).reshape(nc),
+        float(np.asarray(c.D, float).reshape(())),
+    )
 
     def f(x: np.ndarray) -> float:
-        k = float(np.exp(x[0]))
-        return _reference_cost(
-            position_loop(axis, Cv, control.tf([k], [1.0])),
-            "motor_position",
-            "link_position",
-            specs,
-            zeta_floor,
-            t_end,
-        )
+        return cost.position(cv, float(np.exp(x[0])))
 
     k0 = 1.0 / (3.0 * specs.rise_time)
     res = minimize(
@@ -272,7 +355,12 @@ class _PILoopFigures:
     def closed_loop_A(self, kp: float, ki: float) -> np.ndarray:
         """State matrix of ``x' = A x + B u``, ``u = kp (e + ki xi)``, ``xi' = e = -C x``."""
         A, B, C = self.A, self.B, self.C
-        return np.block([[A - kp * B @ C, kp * ki * B], [-C, np.zeros((1, 1))]])
+        n = A.shape[0]
+        out = np.zeros((n + 1, n + 1))
+        out[:n, :n] = A - kp * B @ C
+        out[:n, n:] = kp * ki * B
+        out[n:, :n] = -C
+        return out
 
     def __call__(self, kp: float, ki: float) -> tuple[float, float, float]:
         p = np.linalg.eigvals(self.closed_loop_A(kp, ki))
@@ -295,7 +383,9 @@ class _PILoopFigures:
         t = np.linspace(0.0, min(MAX_HORIZON, max(IAE_WINDOW, HORIZON_TIME_CONSTANTS / rate)), n)
         vb = np.linalg.solve(V, np.vstack([B, [[0.0]]]).astype(complex))[:, 0]
         cv = (np.hstack([C, [[0.0]]]) @ V)[0]
-        e = np.abs(((cv * vb)[None, :] * (np.expm1(np.outer(t, lam)) / lam[None, :])).sum(axis=1).real)
+        # exp - 1 rather than expm1 (three times faster on complex arguments; the absolute error
+        # 1e-16 |r / lambda| is far below anything the search compares)
+        e = np.abs(((np.exp(np.outer(t, lam)) - 1.0) @ (cv * vb / lam)).real)
         peak = float(np.max(e))
         out = np.nonzero(e > RECOVERY_FRACTION * peak)[0]
         k = min(int(out[-1]) + 1, n - 1) if out.size else 0
