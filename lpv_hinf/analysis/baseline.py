@@ -383,13 +383,31 @@ class _PILoopFigures:
         t = np.linspace(0.0, min(MAX_HORIZON, max(IAE_WINDOW, HORIZON_TIME_CONSTANTS / rate)), n)
         vb = np.linalg.solve(V, np.vstack([B, [[0.0]]]).astype(complex))[:, 0]
         cv = (np.hstack([C, [[0.0]]]) @ V)[0]
-        # exp - 1 rather than expm1 (three times faster on complex arguments; the absolute error
-        # 1e-16 |r / lambda| is far below anything the search compares)
-        e = np.abs(((np.exp(np.outer(t, lam)) - 1.0) @ (cv * vb / lam)).real)
+        e = np.abs(_modal_step(lam, cv * vb / lam, t))
         peak = float(np.max(e))
         out = np.nonzero(e > RECOVERY_FRACTION * peak)[0]
         k = min(int(out[-1]) + 1, n - 1) if out.size else 0
         return float(np.sum(0.5 * (e[1 : k + 1] + e[:k])) * (t[1] - t[0]))
+
+
+def _modal_step(lam: np.ndarray, w: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """``Re sum_i w_i (exp(lam_i t) - 1)`` in real arithmetic (the modes of a real system).
+
+    A complex pair counts twice through its member with positive imaginary part:
+    ``2 (exp(a t) (Re w cos(b t) - Im w sin(b t)) - Re w)``, so each pair costs one
+    real exponential, a cosine and a sine per sample instead of two complex
+    exponentials.  ``exp(x) - 1`` instead of ``expm1``: the absolute error, about
+    1e-16 ``|w|``, is far below what the search compares.
+    """
+    y = np.zeros(t.size)
+    for li, wi in zip(lam, w):
+        a, b = float(li.real), float(li.imag)
+        if abs(b) <= 1e-12 * max(abs(a), 1e-300):
+            y += float(wi.real) * (np.exp(a * t) - 1.0)
+        elif b > 0:
+            bt = b * t
+            y += 2.0 * (np.exp(a * t) * (wi.real * np.cos(bt) - wi.imag * np.sin(bt)) - wi.real)
+    return y
 
 
 def tune_robust_pi(
