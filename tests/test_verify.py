@@ -267,6 +267,11 @@ def test_bad_input_exit_2(tmp_path, capsys, pi_path):
 # ---------------------------------------------------------------------------
 
 
+def test_bad_worker_count_exit_2(capsys, pi_path):
+    code, _, err = run_cli(capsys, str(pi_path), "--workers", "0")
+    assert code == 2 and "workers" in err and err.count("\n") == 1
+
+
 def test_passing_table_exit_0(tmp_path, capsys, pi_path):
     code, out, err = run_cli(
         capsys, str(pi_path), "--refine", "2", "--quick", "--config", str(cfg_file(tmp_path))
