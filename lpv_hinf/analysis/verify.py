@@ -53,6 +53,7 @@ returns a :class:`VerifyResult` for programmatic use, and
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import itertools
 import json
@@ -1677,16 +1678,7 @@ def _run_chunk(fn: Any, job: _Job, items: list[Any]) -> list[Any]:
         return [fn(ctx, item) for item in items]
 
 
-def _chunks(items: list[Any], size: int) -> list[list[Any]]:
-    return [items[i : i + size] for i in range(0, len(items), size)]
-
-
-def _chunk_size(n: int) -> int:
-    """Items per task: a few per task for long lists (less overhead), one for short ones."""
-    return max(1, min(8, n // 64))
-
-
-def _map_units(
+def _units(
     fn: Any,
     job: _Job,
     items: list[Any],
@@ -1696,46 +1688,11 @@ def _map_units(
     *,
     unit: str = "pt",
 ) -> list[Any]:
-    """``[fn(context, item) for item in items]``, on ``executor`` when given, in the items' order.
+    """``[fn(context, item) for item in items]``, on ``executor`` when given, in the items' order."""
+    from .parallel import map_in_order
 
-    The progress bar advances as chunks finish (in any order); the results are
-    put back in the order of ``items``, so a parallel run returns exactly what
-    the sequential one does.
-    """
-    if not items:
-        return []
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(items), desc=desc, unit=unit, file=sys.stderr)
-    try:
-        if executor is None:
-            out: list[Any] = []
-            for chunk in _chunks(items, 1):
-                out += _run_chunk(fn, job, chunk)
-                if bar is not None:
-                    bar.update(len(chunk))
-            return out
-        import concurrent.futures as cf
-
-        chunks = _chunks(items, _chunk_size(len(items)))
-        futures = {executor.submit(_run_chunk, fn, job, chunk): i for i, chunk in enumerate(chunks)}
-        done: dict[int, list[Any]] = {}
-        try:
-            for fut in cf.as_completed(futures):
-                i = futures[fut]
-                done[i] = fut.result()
-                if bar is not None:
-                    bar.update(len(chunks[i]))
-        except BaseException:
-            for fut in futures:
-                fut.cancel()
-            raise
-        return [r for i in range(len(chunks)) for r in done[i]]
-    finally:
-        if bar is not None:
-            bar.close()
+    run = functools.partial(_run_chunk, fn, job)
+    return map_in_order(run, items, executor=executor, desc=desc, progress=progress, unit=unit)
 
 
 def _grid_unit(ctx: _Context, pt: Point) -> tuple[dict[str, Any], list[Check]]:
@@ -1966,7 +1923,7 @@ def verify_table(
 
     # 1. grid points ------------------------------------------------------
     grid_points = grid_point_list(table)
-    for rec, checks in _map_units(_grid_unit, job, grid_points, "grid points", progress, executor):
+    for rec, checks in _units(_grid_unit, job, grid_points, "grid points", progress, executor):
         res.grid.append(rec)
         res.checks += checks
     with_controller = [p for p, r in zip(grid_points, res.grid) if r["status"] == 0]
@@ -1974,9 +1931,7 @@ def verify_table(
 
     # 2. between grid points -----------------------------------------------
     t1 = time.perf_counter()
-    for rec, checks in _map_units(
-        _mesh_unit, job, mesh_points(table, refine), "mesh points", progress, executor
-    ):
+    for rec, checks in _units(_mesh_unit, job, mesh_points(table, refine), "mesh points", progress, executor):
         res.mesh.append(rec)
         res.checks += checks
     skipped = sum("error" in r for r in res.mesh)
@@ -2000,7 +1955,7 @@ def verify_table(
         by_index = {tuple(r["point"]["index"]): r for r in res.grid}
         for pt, (b, checks) in zip(
             with_controller,
-            _map_units(_box_unit, job, with_controller, "uncertainty box", progress, executor),
+            _units(_box_unit, job, with_controller, "uncertainty box", progress, executor),
         ):
             by_index[pt.index]["box"] = b
             res.checks += checks
@@ -2017,9 +1972,11 @@ def verify_table(
         res.notes.append(f"moving-parameter simulation not run: {plan['skipped']}")
     else:
         if moving_futures:
-            cases = _collect(moving_futures, "moving parameter", progress)
+            from .parallel import collect
+
+            cases = collect(moving_futures, desc="moving parameter", progress=progress, unit="case")
         else:
-            cases = _map_units(_moving_unit, job, plan["cases"], "moving parameter", progress, unit="case")
+            cases = _units(_moving_unit, job, plan["cases"], "moving parameter", progress, unit="case")
         res.moving = {"mapping": plan["mapping"], "cases": {c[0]: r for c, r in zip(plan["cases"], cases)}}
         res.checks += moving_checks(res.moving, cfg.thresholds, cfg.moving)
     res.elapsed["moving"] = time.perf_counter() - t3
@@ -2041,7 +1998,7 @@ def verify_table(
             for r in recs
         ]
         for rec, (base, robust, checks, entries) in zip(
-            recs, _map_units(_baseline_unit, job, items, "PI baseline", progress, executor)
+            recs, _units(_baseline_unit, job, items, "PI baseline", progress, executor)
         ):
             rec["baseline"] = base
             if robust is not None:
@@ -2061,25 +2018,6 @@ def verify_table(
     res.worst = _worst_point(res.checks)
     res.elapsed["total"] = time.perf_counter() - t0
     return res
-
-
-def _collect(futures: list[Any], desc: str, progress: bool) -> list[Any]:
-    """The results of single-item chunk futures, in their order, with a progress bar."""
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(futures), desc=desc, unit="case", file=sys.stderr)
-    try:
-        out: list[Any] = []
-        for fut in futures:
-            out += fut.result()
-            if bar is not None:
-                bar.update(1)
-        return out
-    finally:
-        if bar is not None:
-            bar.close()
 
 
 def _evaluate_point(
