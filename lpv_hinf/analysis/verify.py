@@ -48,6 +48,13 @@ the delay check and the moving-parameter simulation.
 The entry point of the command line is :func:`run_verify`; :func:`verify_table`
 returns a :class:`VerifyResult` for programmatic use, and
 :mod:`lpv_hinf.analysis.report` turns it into text, JSON, figures and HTML.
+
+Given an executor (``concurrent.futures``: the command line makes one from
+``--workers`` / ``--dask``), the grid points, mesh points, boxes, PI baselines and
+moving-parameter cases run on its workers (:mod:`lpv_hinf.analysis.parallel`).
+Each work unit is a function of the table file, the config and its point alone
+and the results are collected in the points' order, so a parallel run gives the
+result of a sequential one.
 """
 
 from __future__ import annotations
