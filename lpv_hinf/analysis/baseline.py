@@ -373,12 +373,56 @@ class _PILoopFigures:
         ng = float(np.max(np.abs(C * S)))
         return z, dm, ng
 
+    def many(self, kp: np.ndarray, ki: np.ndarray, block: int = 64) -> np.ndarray:
+        """:meth:`__call__` for arrays of gains, rows ``(zeta_min, disk margin, noise gain)``.
+
+        The same operations as :meth:`__call__`, batched over blocks of ``block``
+        candidates (one batched eigenvalue call, the frequency responses as arrays),
+        so the values are those of one call per candidate.
+        """
+        kp, ki = np.asarray(kp, float), np.asarray(ki, float)
+        out = np.empty((kp.size, 3))
+        A, B, C = self.A, self.B, self.C
+        n = A.shape[0]
+        for i in range(0, kp.size, block):
+            p_, i_ = kp[i : i + block], ki[i : i + block]
+            M = np.zeros((p_.size, n + 1, n + 1))
+            M[:, :n, :n] = A[None] - (p_[:, None, None] * B[None]) * C[None]  # (kp B) C, as closed_loop_A
+            M[:, :n, n:] = (p_ * i_)[:, None, None] * B[None]
+            M[:, n:, :n] = -C[None]
+            poles = np.linalg.eigvals(M)
+            stable = np.max(poles.real, axis=1) < 0
+            z = np.min(-poles.real / np.maximum(np.abs(poles), 1e-300), axis=1)
+            Cw = p_[:, None] * (1.0 + i_[:, None] / self.jw[None, :])
+            S = 1.0 / (1.0 + Cw * self.G[None, :])
+            dm = 1.0 / np.max(np.abs(S - 0.5), axis=1)
+            ng = np.max(np.abs(Cw * S), axis=1)
+            out[i : i + block] = np.where(
+                stable[:, None], np.column_stack([z, dm, ng]), np.array([[-1.0, 0.0, math.inf]])
+            )
+        return out
+
     def load_iae(self, kp: float, ki: float, n: int = 6001) -> float:
         """Load IAE until recovery on ``n`` uniform samples (search use; same rule as ``load_metrics``)."""
-        B, C = self.B, self.C
         lam, V = np.linalg.eig(self.closed_loop_A(kp, ki))
+        return self._load_iae(kp, ki, lam, V, float(np.linalg.cond(V)), n)
+
+    def load_iae_many(self, kp: np.ndarray, ki: np.ndarray, n: int = 6001) -> list[float]:
+        """:meth:`load_iae` of several PIs (the eigendecompositions batched; the same values)."""
+        if len(kp) == 0:
+            return []
+        M = np.stack([self.closed_loop_A(float(a), float(b)) for a, b in zip(kp, ki)])
+        lam, V = np.linalg.eig(M)
+        cond = np.linalg.cond(V)
+        return [
+            self._load_iae(float(a), float(b), lam[i], V[i], float(cond[i]), n)
+            for i, (a, b) in enumerate(zip(kp, ki))
+        ]
+
+    def _load_iae(self, kp: float, ki: float, lam: np.ndarray, V: np.ndarray, cond: float, n: int) -> float:
+        B, C = self.B, self.C
         rate = float(np.min(-lam.real))
-        if rate <= 0 or np.linalg.cond(V) > 1e8:
+        if rate <= 0 or cond > 1e8:
             return load_metrics(velocity_loop(self.axis, pi_controller(kp, ki)), "motor_velocity").iae
         t = np.linspace(0.0, min(MAX_HORIZON, max(IAE_WINDOW, HORIZON_TIME_CONSTANTS / rate)), n)
         vb = np.linalg.solve(V, np.vstack([B, [[0.0]]]).astype(complex))[:, 0]
@@ -451,30 +495,42 @@ def tune_robust_pi(
     seen: dict[tuple[float, float], None] = {}
     feasible: list[tuple[float, float, float]] = []
 
-    def consider(lkp: float, lr: float) -> None:
+    def consider(pairs: list[tuple[float, float]]) -> None:
+        """Evaluate new candidates ``(log kp, log r)`` (figures batched, bookkeeping in order)."""
         nonlocal evals, best, closest
-        key = (round(lkp, 9), round(lr, 9))
-        if key in seen:
+        fresh = []
+        for lkp, lr in pairs:
+            key = (round(lkp, 9), round(lr, 9))
+            if key not in seen:
+                seen[key] = None
+                fresh.append((lkp, lr))
+        if not fresh:
             return
-        seen[key] = None
-        kp = math.exp(lkp)
-        ki = math.exp(lr) * kp * J_ki
-        z, dm, ng = fig(kp, ki)
-        evals += 1
-        viol = max(
-            0.0,
-            (zeta_floor - z) / max(zeta_floor, 1e-3),
-            (disk_margin_floor - dm) / disk_margin_floor,
-            (ng - noise_gain_ceiling) / noise_gain_ceiling,
-        )
-        if viol <= 0.0:
-            iae = fig.load_iae(kp, ki)
-            if math.isfinite(iae):
-                feasible.append((iae, lkp, lr))
-                if best is None or iae < best[0]:
-                    best = (iae, lkp, lr)
-        elif math.isfinite(viol) and (closest is None or viol < closest[0]):
-            closest = (viol, lkp, lr)
+        lk = np.array([f[0] for f in fresh])
+        kp_all = np.exp(lk)
+        ki_all = np.exp(np.array([f[1] for f in fresh])) * kp_all * J_ki
+        figures = fig.many(kp_all, ki_all)
+        viols = [
+            max(
+                0.0,
+                (zeta_floor - z) / max(zeta_floor, 1e-3),
+                (disk_margin_floor - dm) / disk_margin_floor,
+                (ng - noise_gain_ceiling) / noise_gain_ceiling,
+            )
+            for z, dm, ng in figures
+        ]
+        ok = [i for i, v in enumerate(viols) if v <= 0.0]
+        iaes = dict(zip(ok, fig.load_iae_many(kp_all[ok], ki_all[ok])))
+        for i, ((lkp, lr), viol) in enumerate(zip(fresh, viols)):
+            evals += 1
+            if viol <= 0.0:
+                iae = iaes[i]
+                if math.isfinite(iae):
+                    feasible.append((iae, lkp, lr))
+                    if best is None or iae < best[0]:
+                        best = (iae, lkp, lr)
+            elif math.isfinite(viol) and (closest is None or viol < closest[0]):
+                closest = (viol, lkp, lr)
 
     ng = noise_gain_ceiling
     kps = np.unique(
@@ -486,9 +542,7 @@ def tune_robust_pi(
         )
     )
     rs = np.linspace(math.log(1e-3), math.log(3.0), grid + grid // 4)
-    for a in kps:
-        for r in rs:
-            consider(float(a), float(r))
+    consider([(float(a), float(r)) for a in kps for r in rs])
     # refine around the three best feasible points of the scan (or the closest infeasible one):
     # the feasible set can be a thin band, and the best point of a coarse scan may sit far from it
     dk, dr = 0.5 * (kps[-1] - kps[-2]) + 0.02, rs[1] - rs[0]
@@ -496,9 +550,12 @@ def tune_robust_pi(
     for start in starts:
         c_k, c_r, sk, sr = start[1], start[2], dk, dr
         for _ in range(rounds):
-            for a in np.linspace(c_k - sk, c_k + sk, 7):
-                for r in np.linspace(c_r - sr, c_r + sr, 7):
-                    consider(float(a), float(r))
+            box = [
+                (float(a), float(r))
+                for a in np.linspace(c_k - sk, c_k + sk, 7)
+                for r in np.linspace(c_r - sr, c_r + sr, 7)
+            ]
+            consider(box)
             ref = best if best is not None and start is not closest else closest
             if best is not None:
                 local = [f for f in feasible if abs(f[1] - c_k) <= sk * 1.01 and abs(f[2] - c_r) <= sr * 1.01]
