@@ -54,3 +54,31 @@ def test_step_cost_equals_the_reference_cost_on_the_loops(axis, jl_factor):
                 position_loop(ax, Cv, control.tf([k], [1.0])), "motor_position", "link_position", psp, 0.3, tp
             )
             assert fast_p.position(cv, k) == pytest.approx(ref, rel=1e-9), k
+
+
+def test_batched_robust_pi_figures_equal_the_single_ones(axis):
+    """The robust-PI search evaluates its candidates in batches; the batched figures (damping, disk
+    margin, noise gain; load IAE) are the values of one call per candidate, exactly, so the search
+    picks the PI it picked one candidate at a time.  The load IAE of the search is also checked
+    against load_metrics on the loop of lpv_hinf.analysis.loops (to 1e-3: the search's uniform
+    6001-sample grid against the metrics' own time grid)."""
+    from lpv_hinf.analysis.metrics import load_metrics
+
+    fig = B._PILoopFigures(axis, 6283.0)
+    rng = np.random.default_rng(0)
+    kp = np.exp(rng.uniform(np.log(0.05), np.log(3.0), 70))
+    ki = np.exp(rng.uniform(np.log(0.05), np.log(30.0), 70))
+    kp[:3], ki[:3] = -0.5, 1.0  # unstable ones too
+    many = fig.many(kp, ki, block=16)
+    for i in range(kp.size):
+        assert tuple(many[i]) == fig(float(kp[i]), float(ki[i])), i
+    ok = [i for i in range(kp.size) if many[i, 0] > 0]
+    assert len(ok) > 20
+    iaes = fig.load_iae_many(kp[ok], ki[ok])
+    for j, i in enumerate(ok[:25]):
+        assert iaes[j] == fig.load_iae(float(kp[i]), float(ki[i]))
+    for j, i in enumerate(ok[:4]):
+        ref = load_metrics(
+            velocity_loop(axis, B.pi_controller(float(kp[i]), float(ki[i]))), "motor_velocity"
+        ).iae
+        assert iaes[j] == pytest.approx(ref, rel=1e-3)
