@@ -196,6 +196,10 @@ def cfg_file(tmp_path: Path, extra: str = "", name: str = "cfg.toml") -> Path:
 
 
 def run_cli(capsys, *args: str) -> tuple[int, str, str]:
+    """``lpv-hinf verify ARGS`` in this process (``--workers 1`` unless the test asks for workers:
+    these tables are tiny, and test_parallel_run_gives_the_sequential_result covers the pool)."""
+    if "--workers" not in args and "--dask" not in args:
+        args = (*args, "--workers", "1")
     code = main(["verify", *args])
     out = capsys.readouterr()
     return code, out.out, out.err
@@ -273,8 +277,17 @@ def test_bad_worker_count_exit_2(capsys, pi_path):
 
 
 def test_passing_table_exit_0(tmp_path, capsys, pi_path):
+    # the command's default executor: a pool of two worker processes
     code, out, err = run_cli(
-        capsys, str(pi_path), "--refine", "2", "--quick", "--config", str(cfg_file(tmp_path))
+        capsys,
+        str(pi_path),
+        "--refine",
+        "2",
+        "--quick",
+        "--config",
+        str(cfg_file(tmp_path)),
+        "--workers",
+        "2",
     )
     assert code == 0, out
     assert "PASSED" in out
