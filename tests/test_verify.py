@@ -196,6 +196,10 @@ def cfg_file(tmp_path: Path, extra: str = "", name: str = "cfg.toml") -> Path:
 
 
 def run_cli(capsys, *args: str) -> tuple[int, str, str]:
+    """``lpv-hinf verify ARGS`` in this process (``--workers 1`` unless the test asks for workers:
+    these tables are tiny, and test_parallel_run_gives_the_sequential_result covers the pool)."""
+    if "--workers" not in args and "--dask" not in args:
+        args = (*args, "--workers", "1")
     code = main(["verify", *args])
     out = capsys.readouterr()
     return code, out.out, out.err
@@ -267,9 +271,23 @@ def test_bad_input_exit_2(tmp_path, capsys, pi_path):
 # ---------------------------------------------------------------------------
 
 
+def test_bad_worker_count_exit_2(capsys, pi_path):
+    code, _, err = run_cli(capsys, str(pi_path), "--workers", "0")
+    assert code == 2 and "workers" in err and err.count("\n") == 1
+
+
 def test_passing_table_exit_0(tmp_path, capsys, pi_path):
+    # the command's default executor: a pool of two worker processes
     code, out, err = run_cli(
-        capsys, str(pi_path), "--refine", "2", "--quick", "--config", str(cfg_file(tmp_path))
+        capsys,
+        str(pi_path),
+        "--refine",
+        "2",
+        "--quick",
+        "--config",
+        str(cfg_file(tmp_path)),
+        "--workers",
+        "2",
     )
     assert code == 0, out
     assert "PASSED" in out
@@ -407,6 +425,42 @@ def test_box_and_delay(tmp_path, axis):
     assert V.delay_check(axis, hot, Cp, TS)["velocity_radius"] > 1
 
 
+def test_box_figures_agree_with_the_full_loop_evaluation(axis):
+    """BoxLoopFigures (the box search's evaluator) against _robust_eval (loops.py closed loops and the
+    checked disk margin, AB13DD reconciled with a sweep): radii to 1e-10, disk margins to 1e-8
+    relative, on plants spread over the default box, for the PI / P pair, a higher-order velocity
+    controller (PI, lead, low-pass) with a velocity prefilter, and a loop unstable in part of the box."""
+    from lpv_hinf.analysis.box_figures import BoxLoopFigures
+
+    Cp = sos_ss(discretize(control.tf([KPP], [1.0]), TS), TS)
+    lead = control.tf([1 / 40.0, 1.0], [1 / 400.0, 1.0])
+    rich = control.series(pi_controller(KP, KI), lead, control.tf([3000.0**2], [1.0, 4200.0, 3000.0**2]))
+    Cr = sos_ss(discretize(rich, TS), TS)
+    Fv = sos_ss(discretize(control.tf([1.0], [0.02, 1.0]), TS), TS)
+    cases = [(sos_ss(_sections(KP, KI), TS), None), (Cr, Fv), (sos_ss(_sections(KP * 40, KI), TS), None)]
+    rng = np.random.default_rng(3)
+    unstable = 0
+    for Cv, F in cases:
+        fig = BoxLoopFigures(Cv, Cp, TS, F)
+        corners = [[0.0, 0.0, 0.0], [1.0, -1.0, 1.0], [-1.0, 1.0, -1.0]]
+        for x in np.vstack([corners, rng.uniform(-1, 1, (4, 3))]):
+            ax = axis.with_(
+                link_inertia=axis.link_inertia * (1 + 0.3 * x[0]),
+                stiffness=axis.stiffness * (1 + 0.2 * x[1]),
+                motor_inertia=axis.motor_inertia * (1 + 0.2 * x[2]),
+            )
+            fast, full = fig(ax), V._robust_eval(ax, Cv, Cp, TS, F)
+            for loop in ("velocity", "position"):
+                r = full[f"{loop}_radius"]
+                assert fast[f"{loop}_radius"] == pytest.approx(r, abs=1e-10)
+                if r < 1.0:
+                    assert fast[f"{loop}_disk_margin"] == pytest.approx(full[f"{loop}_disk_margin"], rel=1e-8)
+                else:
+                    unstable += 1
+                    assert fast[f"{loop}_disk_margin"] == 0.0 == full[f"{loop}_disk_margin"]
+    assert unstable > 0  # the hot controller leaves the stable region somewhere in the box
+
+
 def test_box_failure_named_by_verify(tmp_path, axis):
     path = make_table(tmp_path / "hot.h5", axis, kp=KP * 40, jl=(1547.0,), stiff=(2.4e6,))
     relax = (
@@ -484,6 +538,41 @@ def test_moving_parameter_deterministic_with_figure(tmp_path, pi_path):
     assert "motor" in labels and any(lb.startswith("link") for lb in labels) and "link inertia" in labels
     p = plot_moving("sweep", a["cases"]["sweep"], tmp_path / "moving.png")
     assert p.stat().st_size > 10000
+
+
+def test_parallel_run_gives_the_sequential_result(tmp_path, axis):
+    """verify_table on a process pool (the schedule's executor, two workers) and in-process give
+    the same verify.json (every number, every check, in the same order; only the timings differ) and
+    the same moving-parameter time series.  One node's velocity controller has its sign flipped
+    (unstable there and in the box around it), the box search and the moving cases run, and so do
+    both PI yardsticks."""
+    from lpv_hinf.workflow.executors import make_executor
+
+    def flip(idx, s):
+        if idx == (2, 1):
+            s = s.copy()
+            s[0, :3] *= -1.0
+        return s
+
+    jl, stiff = (1300.0, 1800.0, 2300.0), (2.0e6, 2.8e6)
+    path = make_table(tmp_path / "par.h5", axis, jl=jl, stiff=stiff, gamma_factor=1.02, mutate=flip)
+    cfg = dataclasses.replace(V.load_config(cfg_file(tmp_path)), baseline=True)
+    seq = V.verify_table(path, refine=2, config=cfg, progress=False)
+    with make_executor("process", workers=2) as ex:
+        par = V.verify_table(path, refine=2, config=cfg, progress=False, executor=ex)
+    a, b = seq.to_json(), par.to_json()
+    for d in (a, b):
+        d.pop("elapsed_s")
+    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+    assert [c.as_dict() for c in seq.checks] == [c.as_dict() for c in par.checks]
+    assert {"grid", "mesh", "box", "delay", "moving", "baseline"} <= {
+        c.name.split("/")[0] for c in seq.checks
+    }
+    assert not seq.passed and any(c.name == "grid/velocity/stable" for c in seq.failed)
+    assert all("baseline" in r for r in a["grid"] if r.get("metrics"))
+    for name, case in seq.moving["cases"].items():
+        for sig, x in case["series"].items():
+            assert np.array_equal(x, par.moving["cases"][name]["series"][sig], equal_nan=True), (name, sig)
 
 
 def test_moving_parameter_failure(tmp_path, axis):
