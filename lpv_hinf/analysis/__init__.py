@@ -20,6 +20,7 @@ _MODULES: dict[str, tuple[str, ...]] = {
         "tune_robust_pi",
         "tune_setpoint_weight",
     ),
+    "box_figures": ("BoxLoopFigures",),
     "goals": (
         "CASES",
         "GoalLimits",
@@ -67,6 +68,11 @@ _MODULES: dict[str, tuple[str, ...]] = {
         "hinf_level_certified",
         "is_stable",
         "spectral_abscissa",
+    ),
+    "parallel": (
+        "chunk_size",
+        "collect",
+        "map_in_order",
     ),
     "pareto": (
         "FrontPoint",
@@ -141,6 +147,8 @@ _MODULES: dict[str, tuple[str, ...]] = {
         "delay_check",
         "simulate_cascade",
         "moving_parameter",
+        "moving_plan",
+        "moving_case",
         "moving_checks",
         "baseline_at",
         "verify_table",
