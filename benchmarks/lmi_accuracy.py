@@ -45,7 +45,7 @@ import slycot  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import run  # noqa: E402  (loop_plants: the workflow's generalized plants)
 
-from lpv_hinf.analysis.norms import hinf_norm, is_stable  # noqa: E402
+from lpv_hinf.lti.norms import hinf_norm, is_stable  # noqa: E402
 from lpv_hinf.synthesis import lmi, sdp  # noqa: E402
 from lpv_hinf.synthesis.hinf import minimal_plant  # noqa: E402
 from lpv_hinf.synthesis.riccati import hinfsyn_riccati, riccati_violations  # noqa: E402

@@ -19,7 +19,7 @@ For every plant (see :func:`random_regular_plant` for how they are drawn) it run
 and checks every returned controller independently of the synthesis: the closed loop is
 assembled here from the plant and controller matrices (not with ``control.lft``), its poles
 must lie in the open left half-plane, its AB13DD norm must not exceed the reported ``gamma``
-and the Hamiltonian test (:func:`lpv_hinf.analysis.norms.hinf_level_certified`) must certify
+and the Hamiltonian test (:func:`lpv_hinf.lti.norms.hinf_level_certified`) must certify
 ``||T_wz||_inf < gamma (1 + 1e-6)``.
 
 Writes ``DIR/lmi_reliability.json`` (every plant: seed, sizes, gammas, times, failure
@@ -47,8 +47,8 @@ from typing import Any  # noqa: E402
 import control  # noqa: E402
 import numpy as np  # noqa: E402
 
-from lpv_hinf.analysis.norms import hinf_level_certified, hinf_norm  # noqa: E402
 from lpv_hinf.errors import LpvHinfError  # noqa: E402
+from lpv_hinf.lti.norms import hinf_level_certified, hinf_norm  # noqa: E402
 from lpv_hinf.synthesis.lmi import hinfsyn_lmi  # noqa: E402
 from lpv_hinf.synthesis.riccati import hinfsyn_riccati  # noqa: E402
 

@@ -73,13 +73,13 @@ import control  # noqa: E402
 import numpy as np  # noqa: E402
 
 from lpv_hinf.analysis import metrics as metrics_mod  # noqa: E402
-from lpv_hinf.analysis.norms import hinf_norm, is_stable  # noqa: E402
 from lpv_hinf.errors import LpvHinfError  # noqa: E402
+from lpv_hinf.lti.norms import hinf_norm, is_stable  # noqa: E402
 from lpv_hinf.model.axis import AxisParameters  # noqa: E402
 from lpv_hinf.synthesis import hinf as hinf_mod  # noqa: E402
 from lpv_hinf.synthesis import lmi as lmi_mod  # noqa: E402
-from lpv_hinf.synthesis import reduce as reduce_mod  # noqa: E402
 from lpv_hinf.synthesis import sdp  # noqa: E402
+from lpv_hinf.synthesis import simplify as reduce_mod  # noqa: E402
 from lpv_hinf.synthesis.genplant import GeneralizedPlant  # noqa: E402
 from lpv_hinf.synthesis.hinf import minimal_plant, synthesize  # noqa: E402
 from lpv_hinf.synthesis.lmi import clear_problem_cache, hinfsyn_lmi, lmi_gamma  # noqa: E402
@@ -1082,7 +1082,7 @@ def freqresp_per_frequency(sys: control.LTI, w: np.ndarray) -> np.ndarray:
     """The frequency response as the package computed it before this benchmark's change.
 
     python-control's ``sys(x)``: one SLICOT TB05AD call per frequency (the
-    package now uses :func:`lpv_hinf.frequency.freqresp`, one eigendecomposition or
+    package now uses :func:`lpv_hinf.lti.frequency.freqresp`, one eigendecomposition or
     one batched solve for the whole grid).  Running a point with this patched in
     measures "before" against "after" in the same run.
     """
@@ -1102,7 +1102,7 @@ PROTOTYPES: dict[str, tuple[str, list[tuple[Any, str, Any]]]] = {
     ),
     "before: per-frequency response": (
         "the code before the change (BEFORE, not a speed-up: its ratio < 1 is after/before): crossover "
-        "and margins from python-control's per-frequency TB05AD calls instead of lpv_hinf.frequency",
+        "and margins from python-control's per-frequency TB05AD calls instead of lpv_hinf.lti.frequency",
         [(reduce_mod, "freqresp", freqresp_per_frequency), (metrics_mod, "freqresp", freqresp_per_frequency)],
     ),
     "before: Clarabel QDLDL": (

@@ -300,7 +300,7 @@ def _schedule(args: argparse.Namespace) -> int:
 def _verify(args: argparse.Namespace) -> int:
     from contextlib import nullcontext
 
-    from .analysis.verify import run_verify
+    from .workflow.verify_command import run_verify
 
     if args.dask is None and args.workers == 1:
         ctx = nullcontext(None)

@@ -37,7 +37,7 @@ from lpv_hinf.analysis.metrics import (
     time_grid,
     zeta_min,
 )
-from lpv_hinf.analysis.norms import _AGREE_RTOL, _abcd, hinf_level_certified, hinf_norm_ab13dd, is_stable
+from lpv_hinf.lti.norms import _AGREE_RTOL, _abcd, hinf_level_certified, hinf_norm_ab13dd, is_stable
 
 _EIG_COND_LIMIT = 1e6
 _SWEEP_EIG_COND_LIMIT = 1e8

@@ -3,7 +3,7 @@ synthesis/hinf.py pole_region, workflow/feedback_search.py).
 
 References: the unconstrained optimum of each generalized plant is the checked Riccati
 bisection (SB10FD), a lower bound of any region-constrained level; closed-loop norms are
-recomputed by lpv_hinf.analysis.norms.hinf_norm (AB13DD reconciled with a sweep); damping
+recomputed by lpv_hinf.lti.norms.hinf_norm (AB13DD reconciled with a sweep); damping
 ratios are recomputed from the eigenvalues of the closed loop built by analysis.loops, not by
 the synthesis; the robust-PI yardstick is lpv_hinf.analysis.baseline.tune_robust_pi.
 """
@@ -19,9 +19,9 @@ import pytest
 from lpv_hinf.analysis.baseline import tune_robust_pi
 from lpv_hinf.analysis.loops import velocity_loop
 from lpv_hinf.analysis.metrics import velocity_metrics
-from lpv_hinf.analysis.norms import hinf_norm
 from lpv_hinf.errors import WeightError
 from lpv_hinf.examples import load_example
+from lpv_hinf.lti.norms import hinf_norm
 from lpv_hinf.model.axis import axis_ss
 from lpv_hinf.synthesis.hinf import synthesize
 from lpv_hinf.synthesis.load_weights import FourBlockChoices, four_block_weights

@@ -4,7 +4,7 @@ import control
 import numpy as np
 
 from lpv_hinf.examples import load_example
-from lpv_hinf.frequency import freqresp
+from lpv_hinf.lti.frequency import freqresp
 from lpv_hinf.model.axis import axis_ss
 
 
@@ -37,7 +37,7 @@ def test_discrete_system_is_evaluated_on_the_unit_circle():
 
 def test_response_evaluator_paths_agree_with_python_control_mimo():
     # modal path (distinct poles), Schur path (a Jordan block) and the LU path, two inputs, three outputs
-    from lpv_hinf.frequency import ResponseEvaluator
+    from lpv_hinf.lti.frequency import ResponseEvaluator
 
     rng = np.random.default_rng(7)
     Aj = np.array(

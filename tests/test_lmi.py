@@ -11,8 +11,8 @@ import pytest
 from conftest import external_case, ss_of
 
 from lpv_hinf import hinfsyn_lmi
-from lpv_hinf.analysis.norms import hinf_level_certified, hinf_norm
 from lpv_hinf.errors import SolverError, SynthesisError
+from lpv_hinf.lti.norms import hinf_level_certified, hinf_norm
 from lpv_hinf.synthesis.pole_region import PoleRegion
 from lpv_hinf.synthesis.riccati import hinfsyn_riccati
 

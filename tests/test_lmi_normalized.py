@@ -102,6 +102,6 @@ def test_hinfsyn_lmi_with_normalized_stage1_gives_a_verified_controller():
     assert r.gamma_opt == pytest.approx(hinfsyn_riccati(P, 1, 1).gamma, rel=1e-3)
     CL = P.lft(r.controller, 1, 1)
     assert np.max(np.linalg.eigvals(np.asarray(CL.A)).real) < 0
-    from lpv_hinf.analysis.norms import hinf_norm
+    from lpv_hinf.lti.norms import hinf_norm
 
     assert hinf_norm(CL)[0] <= r.gamma

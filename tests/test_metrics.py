@@ -16,7 +16,7 @@ from lpv_hinf.analysis.metrics import (
     step_metrics,
     step_response,
 )
-from lpv_hinf.analysis.norms import hinf_norm_checked, peak_gain_sweep
+from lpv_hinf.lti.norms import hinf_norm_checked, peak_gain_sweep
 
 
 def _random_stable(n: int, seed: int, dt: float | None = None) -> control.StateSpace:

@@ -39,8 +39,8 @@ from lpv_hinf.analysis.metrics import (
     time_grid,
     velocity_metrics,
 )
-from lpv_hinf.analysis.norms import hinf_norm_checked, peak_gain_sweep
-from lpv_hinf.frequency import ResponseEvaluator
+from lpv_hinf.lti.frequency import ResponseEvaluator
+from lpv_hinf.lti.norms import hinf_norm_checked, peak_gain_sweep
 from lpv_hinf.model.random_axis import axis_figures, draw_random_axis
 
 DATA = Path(__file__).resolve().parent / "data" / "paper_point_loops.json"

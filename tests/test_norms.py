@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from conftest import external_case, ss_of
 
-from lpv_hinf.analysis.norms import hinf_level_certified, hinf_norm
+from lpv_hinf.lti.norms import hinf_level_certified, hinf_norm
 
 
 def test_ab13dd_lightly_damped_case():

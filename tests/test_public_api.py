@@ -15,7 +15,7 @@ import pytest
 
 import lpv_hinf
 
-SUBPACKAGES = ("model", "synthesis", "implement", "analysis", "workflow")
+SUBPACKAGES = ("lti", "model", "synthesis", "implement", "analysis", "workflow")
 ROOT = Path(__file__).resolve().parents[1]
 
 #: names a module lists in its ``__all__`` although another module defines them (kept for

@@ -31,11 +31,11 @@ from lpv_hinf.analysis import verify as V
 from lpv_hinf.analysis.baseline import pi_controller
 from lpv_hinf.analysis.loops import position_loop
 from lpv_hinf.analysis.metrics import simulate
-from lpv_hinf.analysis.norms import hinf_norm
 from lpv_hinf.cli import main
 from lpv_hinf.implement.discrete import discretize, sos_ss
 from lpv_hinf.implement.scheduler import Schedule
 from lpv_hinf.implement.table import ScheduleTable, read_table, write_table
+from lpv_hinf.lti.norms import hinf_norm
 from lpv_hinf.model.axis import axis_ss
 from lpv_hinf.synthesis.genplant import mixed_sensitivity_plant
 from lpv_hinf.synthesis.specs import position_specs, specs_from_axis
@@ -863,7 +863,7 @@ def _with_prefilters(src: Path, dst: Path) -> Path:
 def test_reference_checks_use_the_prefilters_feedback_checks_do_not(tmp_path, axis, pi_path):
     from lpv_hinf.analysis.loops import velocity_loop
     from lpv_hinf.analysis.metrics import position_metrics, velocity_metrics
-    from lpv_hinf.analysis.norms import spectral_abscissa
+    from lpv_hinf.lti.norms import spectral_abscissa
 
     path = _with_prefilters(pi_path, tmp_path / "pf.h5")
     cfg = V.load_config(cfg_file(tmp_path))

@@ -6,8 +6,8 @@ import control
 import numpy as np
 import pytest
 
-from lpv_hinf.analysis.norms import hinf_norm
 from lpv_hinf.errors import SpecError, WeightError
+from lpv_hinf.lti.norms import hinf_norm
 from lpv_hinf.model.axis import axis_ss
 from lpv_hinf.synthesis.specs import TimeSpecs, second_order_target, specs_from_axis
 from lpv_hinf.synthesis.weights import (

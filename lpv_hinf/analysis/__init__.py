@@ -59,16 +59,6 @@ _MODULES: dict[str, tuple[str, ...]] = {
         "velocity_metrics",
         "position_metrics",
     ),
-    "norms": (
-        "NormEstimate",
-        "hinf_norm",
-        "hinf_norm_checked",
-        "hinf_norm_ab13dd",
-        "peak_gain_sweep",
-        "hinf_level_certified",
-        "is_stable",
-        "spectral_abscissa",
-    ),
     "parallel": (
         "chunk_size",
         "collect",
@@ -152,7 +142,6 @@ _MODULES: dict[str, tuple[str, ...]] = {
         "moving_checks",
         "baseline_at",
         "verify_table",
-        "run_verify",
     ),
 }
 

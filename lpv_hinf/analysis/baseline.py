@@ -333,7 +333,7 @@ class _PILoopFigures:
     """
 
     def __init__(self, axis: AxisParameters, nyquist: float | None) -> None:
-        from ..frequency import freqresp
+        from ..lti.frequency import freqresp
         from ..model.axis import axis_ss
 
         G = control.ss(axis_ss(axis)[0, 0])

@@ -16,7 +16,7 @@ For a loop (continuous or discrete) and its axis:
   to ``s = ln(z) / Ts``;
 * ``||S||_inf``, ``||T||_inf`` and the noise gain (measurement noise to drive
   current, up to the Nyquist frequency of the implementation), by
-  :func:`lpv_hinf.analysis.norms.hinf_norm` (AB13DD reconciled with a dense
+  :func:`lpv_hinf.lti.norms.hinf_norm` (AB13DD reconciled with a dense
   frequency sweep); gain / phase margins and the balanced disk margin;
 * load disturbance: a unit current step (1 A) at the plant input; the
   integrated absolute error of the measured output **until it has recovered**
@@ -40,10 +40,10 @@ import control
 import numpy as np
 import scipy.linalg as la
 
-from ..frequency import ResponseEvaluator
+from ..lti.frequency import ResponseEvaluator
+from ..lti.norms import hinf_norm, is_stable
 from ..model.axis import AxisParameters
 from .loops import ClosedLoop, position_loop, timebase, velocity_loop
-from .norms import hinf_norm, is_stable
 
 __all__ = [
     "StepMetrics",

@@ -35,7 +35,7 @@ import scipy.linalg as sla  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.ticker import LogLocator  # noqa: E402
 
-from ..frequency import freqresp  # noqa: E402
+from ..lti.frequency import freqresp  # noqa: E402
 from .loops import ClosedLoop  # noqa: E402
 from .metrics import simulate, slowest_time_constant  # noqa: E402
 

@@ -35,7 +35,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..errors import LpvHinfError  # noqa: E402
-from ..frequency import freqresp  # noqa: E402
+from ..lti.frequency import freqresp  # noqa: E402
 from ..model.axis import _UNITS as PARAMETER_UNITS  # noqa: E402
 from .metrics import _sens  # noqa: E402
 from .plots import _simulate_quiet, _unstable_note, loop_is_stable, save_figure, settling_label  # noqa: E402

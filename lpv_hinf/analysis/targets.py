@@ -45,10 +45,10 @@ import numpy as np
 import tomllib
 
 from ..errors import LpvHinfError
+from ..lti.norms import spectral_abscissa
 from ..model.axis import AxisParameters, anti_resonance
 from .loops import position_loop, velocity_loop
 from .metrics import LoopMetrics
-from .norms import spectral_abscissa
 
 __all__ = [
     "DEFAULTS_PATH",

@@ -79,14 +79,14 @@ import scipy.linalg as sla
 import tomllib
 
 from ..errors import LpvHinfError
-from ..frequency import freqresp
 from ..implement.discrete import discretize, sos_ss
 from ..implement.scheduler import CascadeRunner, Schedule, ScheduledController
 from ..implement.table import ScheduleTable, grid_shape, read_table
+from ..lti.frequency import freqresp
+from ..lti.norms import hinf_norm, spectral_abscissa
 from ..model.axis import PHYSICAL_NAMES, AxisParameters, anti_resonance, axis_ss
 from .loops import position_loop, velocity_loop
 from .metrics import LoopMetrics, disk_margin, response_horizon, step_metrics, step_response, time_grid
-from .norms import hinf_norm, spectral_abscissa
 from .targets import (
     DEFAULTS_PATH,
     Check,
@@ -134,7 +134,6 @@ __all__ = [
     "moving_checks",
     "baseline_at",
     "verify_table",
-    "run_verify",
 ]
 
 _LOOPS = ("velocity", "position")
@@ -702,7 +701,7 @@ def gamma_recheck(
 
     The generalized plant the synthesis used (``/<loop>/genplant``) is closed
     with the stored continuous controller (``control.lft(P, K)``, ``u = +K y``)
-    and its norm computed with :func:`~lpv_hinf.analysis.norms.hinf_norm`
+    and its norm computed with :func:`~lpv_hinf.lti.norms.hinf_norm`
     (``inf`` when the closed loop is unstable).  Nothing is rebuilt with the
     design code.
 
@@ -1339,7 +1338,7 @@ def baseline_at(
     discretization as the design's baseline (Tustin, prewarped at crossover).  The
     tuned gains are memoized by point (and stored in ``cache`` when given).
     """
-    from ..synthesis.reduce import crossover_frequency
+    from ..synthesis.simplify import crossover_frequency
     from ..synthesis.specs import position_specs, specs_from_axis
     from .baseline import pi_controller, tune_pi, tune_position_p
 
@@ -1379,7 +1378,7 @@ def robust_baseline_at(
     this point (``hinf_velocity``, a metrics record), tuned by
     :func:`lpv_hinf.analysis.baseline.tune_robust_pi`; memoized in ``cache``.
     """
-    from ..synthesis.reduce import crossover_frequency
+    from ..synthesis.simplify import crossover_frequency
     from .baseline import pi_controller, tune_robust_pi
 
     bounds = (
@@ -2096,56 +2095,3 @@ def loops_at(result: VerifyResult, point: Mapping[str, Any]) -> dict[str, Any]:
         "controllers": (Cv, Cp),
         "prefilters": (Fv, Fp),
     }
-
-
-def run_verify(
-    table_path: str | os.PathLike[str],
-    *,
-    refine: int = 4,
-    report: str | os.PathLike[str] | None = None,
-    config: str | os.PathLike[str] | None = None,
-    quick: bool = False,
-    executor: Any = None,
-) -> int:
-    """``lpv-hinf verify``: run :func:`verify_table`, print the summary, write the report.
-
-    ``executor`` (a ``concurrent.futures.Executor``, made by the command line from
-    ``--workers`` / ``--dask``) runs the points in parallel; None runs them here.
-
-    Returns
-    -------
-    int
-        0 when every check passes, 1 when any fails.
-
-    Raises
-    ------
-    LpvHinfError
-        Bad input (the command line turns it into exit code 2): an unreadable or
-        invalid table, a bad config file, ``refine < 1``, a report path that is a file.
-    """
-    from .report import summary_text, write_report
-
-    cfg = load_config(config)
-    rdir = None
-    cache: dict[str, Any] | None = None
-    if report is not None:
-        rdir = Path(report)
-        if rdir.exists() and not rdir.is_dir():
-            raise LpvHinfError(f"--report {rdir}: exists and is not a directory")
-        cache_path = rdir / "baseline_cache.json"
-        cache = {}
-        if cache_path.is_file():
-            try:
-                cache = json.loads(cache_path.read_text())
-            except (OSError, json.JSONDecodeError):
-                cache = {}
-    result = verify_table(
-        table_path, refine=refine, config=cfg, quick=quick, baseline_cache=cache, executor=executor
-    )
-    print(summary_text(result))
-    if rdir is not None:
-        paths = write_report(result, rdir)
-        if cache:
-            (rdir / "baseline_cache.json").write_text(json.dumps(cache, indent=1))
-        print(f"report: {paths['html']} (JSON {paths['json']}, {len(paths['figures'])} figures)")
-    return 0 if result.passed else 1

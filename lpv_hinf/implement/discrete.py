@@ -90,7 +90,7 @@ def discretize(K: control.LTI, Ts: float, *, prewarp: float | None = None) -> np
     >>> discretize(control.tf([1, 10], [1, 0]), 1e-3).round(6).tolist()
     [[1.005, -0.995, 0.0, 1.0, -1.0, 0.0]]
     """
-    from ..synthesis.reduce import zpk
+    from ..lti.pole_zero import zpk
 
     z, p, k = zpk(K)
     zd, pd, kd = discretize_zpk(z, p, k, Ts, prewarp=prewarp)

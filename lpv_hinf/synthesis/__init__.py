@@ -87,13 +87,6 @@ _MODULES: dict[str, tuple[str, ...]] = {
         "model_matching_plant",
         "model_matching_prefilter",
     ),
-    "reduce": (
-        "Simplification",
-        "simplify_controller",
-        "zpk",
-        "from_zpk",
-        "crossover_frequency",
-    ),
     "riccati": (
         "RiccatiResult",
         "hinfsyn_riccati",
@@ -117,6 +110,11 @@ _MODULES: dict[str, tuple[str, ...]] = {
         "solved",
         "record",
         "null_space",
+    ),
+    "simplify": (
+        "Simplification",
+        "simplify_controller",
+        "crossover_frequency",
     ),
     "specs": (
         "TimeSpecs",

@@ -31,8 +31,8 @@ import control
 import numpy as np
 import slycot
 
-from ..analysis.norms import hinf_norm, is_stable
 from ..errors import InfeasibleError, SolverError, SynthesisError
+from ..lti.norms import hinf_norm, is_stable
 from .genplant import GeneralizedPlant
 from .lmi import hinfsyn_lmi, lmi_gamma
 from .pole_region import PoleRegion

@@ -51,8 +51,8 @@ import cvxpy as cp
 import numpy as np
 import scipy.linalg as la
 
-from ..analysis.norms import hinf_norm, is_stable
 from ..errors import InfeasibleError, SolverError, SynthesisError
+from ..lti.norms import hinf_norm, is_stable
 from .genplant import partition
 from .pole_region import PoleRegion, in_region
 from .scaling import balancing_transform, scale_plant, unscale_controller

@@ -132,8 +132,8 @@ import numpy as np
 import scipy.linalg as la
 import slycot
 
-from ..analysis.norms import hinf_norm, is_stable
 from ..errors import InfeasibleError, LpvHinfError, SolverError, SynthesisError
+from ..lti.norms import hinf_norm, is_stable
 from ..model.axis import AxisParameters, axis_ss
 from .lmi import (
     SOLVER_OPTIONS,

@@ -32,10 +32,10 @@ import control
 import numpy as np
 
 from ..errors import SynthesisError
+from ..lti.pole_zero import from_zpk, zpk
 from .genplant import GeneralizedPlant
 from .hinf import synthesize
 from .pole_region import PoleRegion
-from .reduce import from_zpk, zpk
 
 __all__ = [
     "MODEL_SETTLING_PRODUCT",

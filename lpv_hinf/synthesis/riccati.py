@@ -26,8 +26,8 @@ import control
 import numpy as np
 import slycot
 
-from ..analysis.norms import hinf_norm, is_stable
 from ..errors import InfeasibleError, SynthesisError
+from ..lti.norms import hinf_norm, is_stable
 from .genplant import partition
 
 __all__ = ["RiccatiResult", "hinfsyn_riccati", "hinfsyn_sb10ad", "riccati_violations"]

@@ -31,8 +31,8 @@ from typing import Any
 import control
 import numpy as np
 
-from ..analysis.norms import hinf_norm
 from ..errors import WeightError
+from ..lti.norms import hinf_norm
 from ..roots import assign_zeros, sections
 from .genplant import GeneralizedPlant, mixed_sensitivity_plant
 from .specs import TimeSpecs, second_order_step_times, second_order_target

@@ -107,6 +107,7 @@ _MODULES: dict[str, tuple[str, ...]] = {
         "reference_targets",
         "tune_velocity_prefilter",
     ),
+    "verify_command": ("run_verify",),
 }
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, _MODULES, globals())

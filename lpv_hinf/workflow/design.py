@@ -34,12 +34,13 @@ from ..analysis.loops import timebase
 from ..analysis.metrics import LoopMetrics, position_metrics, velocity_metrics
 from ..errors import LpvHinfError, SpecError, SynthesisError
 from ..implement.discrete import DEFAULT_SAMPLE_TIME, discretize, sos_ss
+from ..lti.pole_zero import zpk
 from ..model.axis import AxisParameters, anti_resonance, axis_ss
 from ..synthesis.hinf import SynthesisResult, synthesize
 from ..synthesis.load_weights import FourBlockChoices, four_block_weights
 from ..synthesis.pole_region import PoleRegion
 from ..synthesis.prefilter import MODEL_SETTLING_PRODUCT
-from ..synthesis.reduce import Simplification, crossover_frequency, simplify_controller, zpk
+from ..synthesis.simplify import Simplification, crossover_frequency, simplify_controller
 from ..synthesis.specs import TimeSpecs, position_specs, specs_from_axis
 from ..synthesis.weights import (
     StandardChoices,

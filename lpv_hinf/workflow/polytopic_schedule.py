@@ -66,8 +66,8 @@ import numpy as np
 from .. import __version__
 from ..analysis.baseline import tune_position_p
 from ..analysis.loops import position_loop, velocity_loop
-from ..analysis.norms import is_stable
 from ..errors import InfeasibleError, LpvHinfError
+from ..lti.norms import is_stable
 from ..model.axis import AxisParameters, axis_ss
 from ..synthesis.polytopic import (
     ParameterBox,
@@ -80,7 +80,7 @@ from ..synthesis.polytopic import (
     polytopic_weights,
     residualize_vertices,
 )
-from ..synthesis.reduce import crossover_frequency
+from ..synthesis.simplify import crossover_frequency
 from ..synthesis.specs import TimeSpecs, specs_from_axis
 from .gridfile import GridFile
 

@@ -4,7 +4,7 @@ The shells of ``lpv-hinf workspace`` and ``lpv-hinf robot``.  The numbers come
 from :mod:`lpv_hinf.model.urdf_workspace` (inertia range and rate bound of each
 driven joint), :func:`lpv_hinf.workflow.schedule_command.run_schedule` (the gain schedule
 of one axis, checkpointed per grid point) and
-:func:`lpv_hinf.analysis.verify.run_verify` (the checks, read back from the
+:func:`lpv_hinf.workflow.verify_command.run_verify` (the checks, read back from the
 table); this module only strings them together and writes the robot's page.
 
 Layout of ``DIR`` after ``lpv-hinf robot ... -o DIR``::
@@ -182,8 +182,8 @@ def run_robot(
     int
         0 when every axis passes its verification, 1 otherwise.
     """
-    from ..analysis.verify import run_verify
     from .schedule_command import run_schedule
+    from .verify_command import run_verify
 
     t0 = time.perf_counter()
     out = Path(out)

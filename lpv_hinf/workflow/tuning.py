@@ -34,7 +34,7 @@ from ..errors import LpvHinfError
 from ..implement.discrete import DEFAULT_SAMPLE_TIME
 from ..model.axis import AxisParameters, anti_resonance, axis_ss
 from ..synthesis.hinf import synthesize
-from ..synthesis.reduce import crossover_frequency, simplify_controller
+from ..synthesis.simplify import crossover_frequency, simplify_controller
 from ..synthesis.specs import TimeSpecs, specs_from_axis
 from ..synthesis.weights import ZeroPreservingChoices, zero_preserving_weights
 from .design import ROBUSTNESS_INERTIA_FACTOR

@@ -4,7 +4,7 @@ import control
 import numpy as np
 import pytest
 
-from lpv_hinf.synthesis.reduce import crossover_frequency, simplify_controller
+from lpv_hinf.synthesis.simplify import crossover_frequency, simplify_controller
 
 
 def test_far_poles_cancellations_and_integrator():

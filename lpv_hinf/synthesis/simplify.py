@@ -24,10 +24,11 @@ import control
 import numpy as np
 
 from ..errors import SynthesisError
-from ..frequency import freqresp
+from ..lti.frequency import freqresp
+from ..lti.pole_zero import from_zpk, zpk
 from ..roots import conjugate_groups
 
-__all__ = ["Simplification", "simplify_controller", "zpk", "from_zpk", "crossover_frequency"]
+__all__ = ["Simplification", "simplify_controller", "crossover_frequency"]
 
 
 @dataclass
@@ -56,23 +57,6 @@ class Simplification:
             "cancelled_pairs": [[c(p), c(z)] for p, z in self.cancelled_pairs],
             "snapped_to_integrator": [c(p) for p in self.snapped_to_integrator],
         }
-
-
-def zpk(K: control.LTI) -> tuple[np.ndarray, np.ndarray, float]:
-    """Zeros, poles and gain (``K = k prod(s - z) / prod(s - p)``) of a SISO system."""
-    Kt = control.tf(K)
-    num = np.trim_zeros(np.asarray(Kt.num[0][0], float), "f")
-    den = np.trim_zeros(np.asarray(Kt.den[0][0], float), "f")
-    if num.size == 0:
-        return np.zeros(0), np.roots(den), 0.0
-    return np.roots(num), np.roots(den), float(num[0] / den[0])
-
-
-def from_zpk(z: np.ndarray, p: np.ndarray, k: float, dt: float | None = None) -> control.TransferFunction:
-    """Transfer function from zeros, poles and gain (real coefficients)."""
-    num = k * np.real(np.poly(z)) if len(z) else np.array([k])
-    den = np.real(np.poly(p)) if len(p) else np.array([1.0])
-    return control.tf(num, den) if dt is None else control.tf(num, den, dt)
 
 
 def crossover_frequency(L: control.LTI) -> float:

@@ -33,7 +33,7 @@ import slycot
 from scipy.optimize import minimize_scalar
 
 from ..errors import LpvHinfError
-from ..frequency import ResponseEvaluator, lu_response
+from .frequency import ResponseEvaluator, lu_response
 
 __all__ = [
     "NormEstimate",
@@ -216,7 +216,7 @@ def peak_gain_sweep(
     * otherwise (ill-conditioned eigenvectors, e.g. a discrete loop with
       clustered poles near ``z = 1``, or a pole a million times faster than
       the others) every value that can be returned is an LU solve with the
-      original matrices (:func:`lpv_hinf.frequency.lu_response`); the fast
+      original matrices (:func:`lpv_hinf.lti.frequency.lu_response`); the fast
       grid (modal or Schur form) only locates the peaks, and is replaced by LU
       everywhere when it is off by more than 0.1 % of the peak at the probes.
       Of the eight largest local maxima those within 10 % of the largest (a
