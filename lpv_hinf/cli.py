@@ -267,22 +267,14 @@ def _design(args: argparse.Namespace) -> int:
 
 
 def _schedule(args: argparse.Namespace) -> int:
-    from contextlib import nullcontext
-
     from .workflow.schedule_command import run_schedule
 
     if args.dask is not None and args.method == "polytopic":
         raise LpvHinfError(
             "--dask runs the grid points of a gridded schedule; drop it for --method polytopic"
         )
-    if args.dask is None:
-        ctx = nullcontext(None)
-    else:
-        from .workflow.executors import make_executor
-
-        address = None if args.dask == "local" else args.dask
-        ctx = make_executor("dask", workers=args.workers, address=address)
-    with ctx as executor:
+    # without --dask the schedule makes its own process pool of --workers
+    with _executor(args.dask, args.workers, own_pool=False) as executor:
         return run_schedule(
             args.grid,
             args.output,
@@ -297,22 +289,25 @@ def _schedule(args: argparse.Namespace) -> int:
         )
 
 
-def _verify(args: argparse.Namespace) -> int:
+def _executor(dask: str | None, workers: int, *, own_pool: bool) -> Any:
+    """The executor a command runs its points on: a dask cluster (``--dask ADDRESS`` or
+    ``local``), a process pool of ``workers`` when ``own_pool``, else none (the command
+    runs in this process or makes its own pool)."""
     from contextlib import nullcontext
 
+    if dask is None and not own_pool:
+        return nullcontext(None)
+    from .workflow.executors import make_executor
+
+    if dask is None:
+        return make_executor("process", workers=workers)
+    return make_executor("dask", workers=workers, address=None if dask == "local" else dask)
+
+
+def _verify(args: argparse.Namespace) -> int:
     from .workflow.verify_command import run_verify
 
-    if args.dask is None and args.workers == 1:
-        ctx = nullcontext(None)
-    else:
-        from .workflow.executors import make_executor
-
-        if args.dask is None:
-            ctx = make_executor("process", workers=args.workers)
-        else:
-            address = None if args.dask == "local" else args.dask
-            ctx = make_executor("dask", workers=args.workers, address=address)
-    with ctx as executor:
+    with _executor(args.dask, args.workers, own_pool=args.workers != 1) as executor:
         return run_verify(
             args.table,
             refine=args.refine,

@@ -22,6 +22,7 @@ import pytest
 from lpv_hinf.analysis.verify import gamma_recheck
 from lpv_hinf.cli import main
 from lpv_hinf.errors import GridFileError, LpvHinfError
+from lpv_hinf.examples import load_example
 from lpv_hinf.implement.table import read_table
 from lpv_hinf.model.axis import AxisParameters
 from lpv_hinf.synthesis.gridded_plant import gridded_velocity_plant, inverse_inertia_basis, unfiltered_plant
@@ -31,17 +32,7 @@ from lpv_hinf.workflow.gridfile import load_grid_file
 from lpv_hinf.workflow.rate_bounded_schedule import design_rate_bounded, lpv_axes
 from lpv_hinf.workflow.schedule_command import run_schedule
 
-PAPER = {
-    "motor_inertia": 0.009665199381804842,
-    "link_inertia": 1547.0,
-    "gear_ratio": 237.85342794284657,
-    "stiffness": 2401201.61293671,
-    "damping": 2003.0954025023814,
-    "motor_friction": 0.009938086488590918,
-    "link_friction": 7.86558869341982,
-    "torque_constant": 1.053589,
-    "current_limit": 40.0,
-}
+PAPER = load_example("paper").axis.as_dict(include_limits=True)
 
 
 def _grid_text(rate: float | None, extra_axis: str = "") -> str:
