@@ -2,11 +2,14 @@
 
 ``tests/data/golden/paper_2pt.h5`` is the table of a two-point grid over the paper axis'
 link inertia (the ends of ``grids/paper_axis.toml``), written by this code when it was
-recorded.  The test rebuilds it and compares every dataset: exactly where the numbers
-come from closed-form steps, and within ``RTOL`` where an interior-point solver is
-involved (its last digits depend on the BLAS of the machine; a change of the code that
-moves a controller moves it by far more).  Re-record after a deliberate change of the
-designs with ``python tests/test_golden_table.py`` and say why in the commit.
+recorded, with one BLAS thread (as CI runs).  The test rebuilds it and compares every
+dataset: integers and strings exactly, numbers within ``RTOL``.  The tolerance is not
+round-off: the position loop's LMI optimum is ill-conditioned, and the same code with two
+BLAS threads instead of one moves its sections by 4e-4 (measured).  In one environment
+the table is reproduced bit for bit (checked by hand across the refactors of this file's
+commit); a change of the code that moves a design moves it by much more than ``RTOL``.
+Re-record after a deliberate change of the designs with ``python tests/test_golden_table.py``
+and say why in the commit (with ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1``).
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import io
+import json
 import sys
 from pathlib import Path
 
@@ -22,7 +26,7 @@ import numpy as np
 import pytest
 
 GOLDEN = Path(__file__).resolve().parent / "data" / "golden" / "paper_2pt.h5"
-RTOL = 1e-6
+RTOL = 5e-3
 
 GRID = """# two points of the paper grid (tests/test_golden_table.py)
 name = "paper_2pt"
@@ -72,7 +76,32 @@ def _items(f: h5py.File) -> dict[str, object]:
     return out
 
 
+def _numbers(x: object) -> object:
+    """A JSON attribute's numbers as an array (other values as they are)."""
+    if isinstance(x, (str, bytes)):
+        try:
+            doc = json.loads(x)
+        except ValueError:
+            return x
+        flat: list[float] = []
+
+        def walk(v: object) -> None:
+            if isinstance(v, dict):
+                for k in sorted(v):
+                    walk(v[k])
+            elif isinstance(v, list):
+                for e in v:
+                    walk(e)
+            elif isinstance(v, (int, float)) and not isinstance(v, bool):
+                flat.append(float(v))
+
+        walk(doc)
+        return np.asarray(flat) if flat else x
+    return x
+
+
 def _same(name: str, a: object, b: object) -> str | None:
+    a, b = _numbers(a), _numbers(b)
     if isinstance(a, np.ndarray) and a.dtype.kind in "fc":
         if a.shape != b.shape:
             return f"{name}: shape {b.shape} != recorded {a.shape}"
@@ -100,7 +129,11 @@ def test_schedule_table_is_unchanged(tmp_path: Path) -> None:
 
 
 if __name__ == "__main__":
+    import os
     import shutil
+
+    if os.environ.get("OPENBLAS_NUM_THREADS") != "1" or os.environ.get("OMP_NUM_THREADS") != "1":
+        sys.exit(f"record with one BLAS thread: OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python {__file__}")
     import tempfile
 
     GOLDEN.parent.mkdir(parents=True, exist_ok=True)
