@@ -56,7 +56,7 @@ from ..lti.norms import hinf_norm, is_stable
 from .genplant import partition
 from .pole_region import PoleRegion, in_region
 from .scaling import balancing_transform, scale_plant, unscale_controller
-from .sdp import SOLVERS, null_space, solve, solved
+from .sdp import SOLVERS, check_solver, installed_solvers, null_space, solve, solved
 
 __all__ = [
     "HinfLmiResult",
@@ -837,7 +837,7 @@ def hinfsyn_lmi(
             # Clarabel (a sparse KKT solver) can fail where CVXOPT's normal-equation steps
             # converge (measured: 1 of 1000 random plants); the rest of the synthesis then
             # uses CVXOPT too.  Not when the caller chose the solver's options.
-            if solver != "CLARABEL" or solver_options or "CVXOPT" not in cp.installed_solvers():
+            if solver != "CLARABEL" or solver_options or "CVXOPT" not in installed_solvers():
                 raise
             info["solver_fallback"] = "CLARABEL did not solve the projected LMIs; CVXOPT used"
             solver, options = "CVXOPT", dict(SOLVER_OPTIONS["CVXOPT"])
@@ -1017,11 +1017,7 @@ def _prepare(
     P: control.StateSpace, nmeas: int, ncon: int, solver: str, solver_options: dict[str, Any] | None
 ) -> tuple[control.StateSpace, dict[str, np.ndarray], str, dict[str, Any]]:
     """Check the solver and the plant; partitioned matrices and the solver options."""
-    solver = str(solver).upper()
-    if solver not in SOLVERS:
-        raise SolverError(f"unknown solver {solver!r}; choose one of {', '.join(SOLVERS)}")
-    if solver not in cp.installed_solvers():
-        raise SolverError(f"solver {solver} is not installed")
+    solver = check_solver(str(solver), accept=SOLVERS)
     options = dict(SOLVER_OPTIONS[solver])
     options.update(solver_options or {})
     P = control.ss(P)
@@ -1227,7 +1223,7 @@ def _projected(
     # When neither does, the last solve is kept (the behaviour without this comparison).
     ok = [f for f in found if _stage1_margin(f[3], f[1], f[2], f[0]) >= -_MARGIN_TOL]
     best = min(ok, key=lambda f: f[0] * (1.0 - 1e-9 * found.index(f))) if ok else found[-1]
-    if polish and solver != "CVXOPT" and "CVXOPT" in cp.installed_solvers():
+    if polish and solver != "CVXOPT" and "CVXOPT" in installed_solvers():
         polished = once(best[3], bound, "CVXOPT", dict(SOLVER_OPTIONS["CVXOPT"]))
         if (
             polished is not None

@@ -143,7 +143,7 @@ from .lmi import (
     recover_controller,
 )
 from .scaling import PlantScaling, balancing_transform, scale_plant, unscale_controller
-from .sdp import SOLVERS, installed_solvers, solve, solved
+from .sdp import SOLVERS, check_solver, solve, solved
 from .specs import TimeSpecs
 from .weights import ZeroPreservingChoices, zero_preserving_weights
 
@@ -1022,9 +1022,7 @@ def polytopic_hinf(
     P. Gahinet, P. Apkarian, Int. J. Robust Nonlinear Control 4 (1994) 421-448.
     """
     t_start = time.perf_counter()
-    solver = str(solver).upper()
-    if solver not in SOLVERS or solver not in installed_solvers():
-        raise SolverError(f"solver {solver!r} is not available (choose from {', '.join(SOLVERS)})")
+    solver = check_solver(str(solver), accept=SOLVERS)
     if not (isinstance(backoff, (int, float)) and math.isfinite(backoff) and backoff >= 0):
         raise SynthesisError(f"backoff must be a finite number >= 0, got {backoff!r}")
     if not continuation or abs(continuation[-1] - 1.0) > 1e-12:

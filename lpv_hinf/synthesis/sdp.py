@@ -101,20 +101,25 @@ def installed_solvers() -> tuple[str, ...]:
     return tuple(s for s in SOLVERS + OPTIONAL_SOLVERS if s in have)
 
 
-def check_solver(solver: Any) -> str:
+def check_solver(solver: Any, accept: tuple[str, ...] = SOLVERS + OPTIONAL_SOLVERS) -> str:
     """The solver's cvxpy name (upper case).
+
+    ``accept``: the SDP solvers the caller can use (a synthesis whose settings are tuned
+    for :data:`SOLVERS` only passes that list).
 
     Raises
     ------
     SolverError
-        Not a string, not an SDP solver of :data:`SOLVERS` / :data:`OPTIONAL_SOLVERS`, or
-        not installed.
+        Not a string, not an SDP solver of :data:`SOLVERS` / :data:`OPTIONAL_SOLVERS`, not
+        in ``accept``, or not installed.
     """
     if not isinstance(solver, str):
         raise SolverError(f"solver must be a solver name (str), got {solver!r}")
     s = solver.upper()
     if s not in SOLVERS + OPTIONAL_SOLVERS:
-        raise SolverError(f"unknown or non-SDP solver {solver!r}; choose one of {', '.join(SOLVERS)}")
+        raise SolverError(f"unknown or non-SDP solver {solver!r}; choose one of {', '.join(accept)}")
+    if s not in accept:
+        raise SolverError(f"unknown solver {s!r} for this synthesis; choose one of {', '.join(accept)}")
     if s not in installed_solvers():
         raise SolverError(f"solver {s} is not installed (installed: {', '.join(installed_solvers())})")
     return s
