@@ -18,7 +18,6 @@ _MODULES: dict[str, tuple[str, ...]] = {
         "partition",
     ),
     "gridded_plant": (
-        "SCHEDULABLE",
         "unfiltered_plant",
         "gridded_velocity_plant",
         "inverse_inertia_basis",
@@ -64,6 +63,7 @@ _MODULES: dict[str, tuple[str, ...]] = {
     ),
     "polytopic": (
         "COORDINATES",
+        "SCHEDULABLE",
         "VERTEX_COORDINATES",
         "AffineLPV",
         "theta_of",

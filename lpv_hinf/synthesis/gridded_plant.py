@@ -40,12 +40,9 @@ import scipy.linalg as la
 
 from ..errors import SynthesisError
 from .lpv_grid import BasisFunction, GriddedLPV
-from .polytopic import AffineLPV, balancing_coordinates, theta_of
+from .polytopic import SCHEDULABLE, AffineLPV, balancing_coordinates, theta_of
 
-__all__ = ["SCHEDULABLE", "unfiltered_plant", "gridded_velocity_plant", "inverse_inertia_basis"]
-
-#: Parameters the velocity plant can be scheduled on.
-SCHEDULABLE = ("link_inertia", "stiffness")
+__all__ = ["unfiltered_plant", "gridded_velocity_plant", "inverse_inertia_basis"]
 
 
 def unfiltered_plant(

@@ -149,6 +149,7 @@ from .weights import ZeroPreservingChoices, zero_preserving_weights
 
 __all__ = [
     "COORDINATES",
+    "SCHEDULABLE",
     "VERTEX_COORDINATES",
     "AffineLPV",
     "theta_of",
@@ -168,6 +169,8 @@ __all__ = [
 
 #: Names of the affine coordinates of every LPV model here.
 COORDINATES: tuple[str, str, str] = ("1/link_inertia", "stiffness", "stiffness/link_inertia")
+#: The physical parameters the LPV velocity plant depends on (and so can be scheduled on).
+SCHEDULABLE: tuple[str, str] = ("link_inertia", "stiffness")
 #: How the vertex controllers are combined (the schedule table's ``vertex_coordinates``).
 VERTEX_COORDINATES = "multilinear in (1/link_inertia, stiffness)"
 

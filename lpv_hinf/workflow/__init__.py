@@ -80,7 +80,6 @@ _MODULES: dict[str, tuple[str, ...]] = {
         "lpv_axes",
         "design_rate_bounded",
         "point_syntheses",
-        "run_rate_bounded_family",
     ),
     "robot": (
         "AxisOutcome",

@@ -70,6 +70,7 @@ from ..errors import InfeasibleError, LpvHinfError
 from ..lti.norms import is_stable
 from ..model.axis import AxisParameters, axis_ss
 from ..synthesis.polytopic import (
+    SCHEDULABLE,
     ParameterBox,
     PolytopicResult,
     PolytopicWeights,
@@ -93,7 +94,6 @@ __all__ = [
     "MovingResult",
 ]
 
-_SCHEDULABLE = ("link_inertia", "stiffness")
 SHRINK_FRACTIONS = (0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1)
 #: Default control-weight roll-off ``(g, w_u)`` of the schedule (docs/polytopic.md).
 CONTROL_ROLLOFF = (5.0, 2000.0)
@@ -139,7 +139,7 @@ class PolytopicDesign:
 
 def _box_of(grid: GridFile) -> ParameterBox:
     names = grid.parameter_names
-    bad = [n for n in names if n not in _SCHEDULABLE]
+    bad = [n for n in names if n not in SCHEDULABLE]
     if bad:
         raise LpvHinfError(
             f"--method polytopic schedules on link_inertia and stiffness only; the grid schedules {bad[0]!r}"
@@ -147,7 +147,7 @@ def _box_of(grid: GridFile) -> ParameterBox:
     if not names:
         raise LpvHinfError("--method polytopic needs at least one scheduling axis")
     rng = {}
-    for n in _SCHEDULABLE:
+    for n in SCHEDULABLE:
         if n in names:
             v = np.asarray(grid.axes[n], float)
             if v.size < 2:

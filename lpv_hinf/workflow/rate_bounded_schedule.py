@@ -41,7 +41,6 @@ Control 6 (1996) 983-998.
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import dataclasses
 import json
 import math
@@ -52,12 +51,14 @@ from typing import Any
 import numpy as np
 
 from ..errors import GridFileError, LpvHinfError
-from ..synthesis.gridded_plant import SCHEDULABLE, gridded_velocity_plant, inverse_inertia_basis
+from ..synthesis.gridded_plant import gridded_velocity_plant, inverse_inertia_basis
 from ..synthesis.hinf import SynthesisResult
 from ..synthesis.lpv_grid import LpvSynResult, constant_basis, lpv_synthesis
-from ..synthesis.polytopic import polytopic_plant, polytopic_weights
+from ..synthesis.polytopic import SCHEDULABLE, polytopic_plant, polytopic_weights
 from ..synthesis.specs import specs_from_axis
+from .family import velocity_synthesis_dict
 from .gridfile import GridFile
+from .polytopic_schedule import CONTROL_ROLLOFF
 
 __all__ = [
     "DEFAULT_LPV_POINTS",
@@ -66,15 +67,12 @@ __all__ = [
     "lpv_axes",
     "design_rate_bounded",
     "point_syntheses",
-    "run_rate_bounded_family",
 ]
 
 #: Values per scheduling axis of the LPV grid (the synthesis grows with the number of points).
 DEFAULT_LPV_POINTS = 3
 #: ``gamma = (1 + backoff) gamma_opt``: room for well-conditioned controllers.
 RATE_BOUNDED_BACKOFF = 0.1
-#: Control-weight roll-off ``(g, w_u)`` (the polytopic design's, docs/polytopic.md).
-CONTROL_ROLLOFF = (5.0, 2000.0)
 
 
 @dataclass
@@ -254,32 +252,4 @@ def design_rate_bounded(
 
 def point_syntheses(design: RateBoundedDesign) -> dict[tuple[int, ...], dict[str, Any]]:
     """The per-point velocity feedbacks as jobs data for :func:`~lpv_hinf.workflow.family.run_family`."""
-    from .family import velocity_synthesis_dict
-
     return {idx: velocity_synthesis_dict(s) for idx, s in design.syntheses.items()}
-
-
-def run_rate_bounded_family(
-    design: RateBoundedDesign,
-    *,
-    workers: int = 2,
-    executor: cf.Executor | None = None,
-    checkpoint: Any = None,
-    resume: bool = False,
-) -> tuple[dict[tuple[int, ...], Any], Any, dict[str, Any]]:
-    """Implement and measure the frozen controllers at every LPV grid point, design the
-    position loops there, and build the table: ``(results, table, info)``."""
-    from .family import build_table, family_options, run_family
-
-    options = family_options(design.grid)
-    results = run_family(
-        design.grid,
-        options=options,
-        executor=executor,
-        workers=workers,
-        checkpoint=checkpoint,
-        resume=resume,
-        velocity_syntheses=point_syntheses(design),
-    )
-    table, info = build_table(design.grid, results, options=options, provenance_extra=design.provenance())
-    return results, table, info

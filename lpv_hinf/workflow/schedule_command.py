@@ -76,8 +76,9 @@ def run_schedule(
         return run_polytopic(grid, output, workers=workers, allow_failures=allow_failures)
     ckpt = output.with_name(output.name + ".ckpt")
     extra: list[str] = []
+    syntheses, provenance = None, None
     if method == "rate-bounded":
-        from .rate_bounded_schedule import DEFAULT_LPV_POINTS, design_rate_bounded, run_rate_bounded_family
+        from .rate_bounded_schedule import DEFAULT_LPV_POINTS, design_rate_bounded, point_syntheses
 
         design = design_rate_bounded(
             grid, points=DEFAULT_LPV_POINTS if lpv_points is None else lpv_points, rate_bound=rate_bound
@@ -88,9 +89,7 @@ def run_schedule(
             f"{' x '.join(map(str, grid.shape))} LPV grid points ({workers} workers)",
             flush=True,
         )
-        results, table, info = run_rate_bounded_family(
-            design, workers=workers, executor=executor, checkpoint=ckpt, resume=resume
-        )
+        syntheses, provenance = point_syntheses(design), design.provenance()
         r = design.result
         extra = [
             f"rate-bounded LPV velocity loop: gamma = {r.gamma:.4g} (gamma_opt {r.gamma_opt:.4g}), "
@@ -108,11 +107,17 @@ def run_schedule(
             f"{', '.join(grid.parameter_names)} ({grid.weights} weights, {grid.solver}, {workers} workers)",
             flush=True,
         )
-        options = family_options(grid)
-        results = run_family(
-            grid, options=options, executor=executor, workers=workers, checkpoint=ckpt, resume=resume
-        )
-        table, info = build_table(grid, results, options=options)
+    options = family_options(grid)
+    results = run_family(
+        grid,
+        options=options,
+        executor=executor,
+        workers=workers,
+        checkpoint=ckpt,
+        resume=resume,
+        velocity_syntheses=syntheses,
+    )
+    table, info = build_table(grid, results, options=options, provenance_extra=provenance)
     write_table(output, table)
     return _summary(grid, results, info, extra, output, ckpt, t0, allow_failures)
 
