@@ -69,7 +69,7 @@ def _metrics(block: dict[str, Any]) -> dict[str, Any]:
 
 def _goal(c: Check) -> str:
     """The goal of a check without its scope and case (``velocity/zeta_min``)."""
-    return "/".join(c.name.split("/")[2:])
+    return f"{c.loop}/{c.metric}"
 
 
 def _velocity_subset(checks: list[Check]) -> list[Check]:
@@ -91,7 +91,7 @@ def _worst_misses(checks: list[Check]) -> list[dict[str, Any]]:
         out.append(
             {
                 "goal": g,
-                "case": c.name.split("/")[1],
+                "case": c.case,
                 "cases_missed": n_cases,
                 "value": _num(c.value),
                 "limit": _num(c.limit),

@@ -565,9 +565,7 @@ def test_parallel_run_gives_the_sequential_result(tmp_path, axis):
         d.pop("elapsed_s")
     assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
     assert [c.as_dict() for c in seq.checks] == [c.as_dict() for c in par.checks]
-    assert {"grid", "mesh", "box", "delay", "moving", "baseline"} <= {
-        c.name.split("/")[0] for c in seq.checks
-    }
+    assert {"grid", "mesh", "box", "delay", "moving", "baseline"} <= {c.stage for c in seq.checks}
     assert not seq.passed and any(c.name == "grid/velocity/stable" for c in seq.failed)
     assert all("baseline" in r for r in a["grid"] if r.get("metrics"))
     for name, case in seq.moving["cases"].items():
@@ -640,7 +638,15 @@ def test_baseline_is_informational_and_cached(tmp_path, capsys, axis, monkeypatc
     # an informational failure never fails the run
     res = V.VerifyResult("x", read_table(path), V.load_config(), 1, True)
     res.checks.append(
-        V.Check("baseline/velocity/stable", None, 2.0, 1.0, "stable", False, informational=True)
+        V.Check(
+            stage="baseline",
+            loop="velocity",
+            metric="stable",
+            value=2.0,
+            limit=1.0,
+            relation="stable",
+            informational=True,
+        )
     )
     assert res.passed and res.failed == []
 

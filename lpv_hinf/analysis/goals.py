@@ -62,24 +62,38 @@ class GoalLimits:
 
 
 class _Adder:
-    """Collects checks named ``scope/case/name``."""
+    """Collects the checks ``scope/case/loop/metric`` (verdict: :func:`~.targets.verdict`)."""
 
     def __init__(self, scope: str, point: Point | None) -> None:
         self.scope, self.point, self.out = scope, point, []
 
     def __call__(
-        self, case: str, name: str, value: float, limit: float, rel: str, note: str = "", info: bool = False
+        self,
+        case: str,
+        loop: str,
+        metric: str,
+        value: float,
+        limit: float,
+        rel: str,
+        note: str = "",
+        info: bool = False,
     ) -> None:
         v = math.nan if value is None else float(value)
         lim = math.nan if limit is None else float(limit)
-        if rel == ">=":
-            ok = v >= lim
-        elif rel == "<=":
-            ok = v <= lim and not math.isinf(v)  # an unbounded value (not settled) never passes
-        else:
-            raise ValueError(f"unknown relation {rel!r}")
-        prefix = f"{self.scope}/" if self.scope else ""
-        self.out.append(Check(f"{prefix}{case}/{name}", self.point, v, lim, rel, bool(ok), info, note))
+        self.out.append(
+            Check(
+                stage=self.scope,
+                case=case,
+                loop=loop,
+                metric=metric,
+                point=self.point,
+                value=v,
+                limit=lim,
+                relation=rel,
+                informational=info,
+                note=note,
+            )
+        )
 
 
 def _settle_1pct(s: StepMetrics | None) -> float:
@@ -88,33 +102,35 @@ def _settle_1pct(s: StepMetrics | None) -> float:
 
 def _stable(add: _Adder, case: str, loop: str, m: LoopMetrics | None) -> bool:
     ok = m is not None and m.stable
-    add(case, f"{loop}/stable", 1.0 if ok else 0.0, 1.0, ">=", "" if ok else "unstable or not computed")
+    add(case, loop, "stable", 1.0 if ok else 0.0, 1.0, ">=", "" if ok else "unstable or not computed")
     return ok
 
 
 def _damping(add: _Adder, case: str, loop: str, m: LoopMetrics, lim: GoalLimits, info_dm: bool) -> None:
-    add(case, f"{loop}/zeta_min", m.zeta_min, lim.zeta_min, ">=", f"at {m.zeta_min_frequency:.4g} rad/s")
-    add(case, f"{loop}/disk_margin", m.disk_margin, lim.disk_margin, ">=", info=info_dm)
+    add(case, loop, "zeta_min", m.zeta_min, lim.zeta_min, ">=", f"at {m.zeta_min_frequency:.4g} rad/s")
+    add(case, loop, "disk_margin", m.disk_margin, lim.disk_margin, ">=", info=info_dm)
 
 
 def _position(add: _Adder, case: str, m: LoopMetrics, f_ar: float, lim: GoalLimits) -> None:
     ts = _settle_1pct(m.motor)
-    add(case, "position/settled_1pct", 1.0 if m.motor.settled_1pct else 0.0, 1.0, ">=", "motor position")
+    add(case, "position", "settled_1pct", 1.0 if m.motor.settled_1pct else 0.0, 1.0, ">=", "motor position")
     tau = m.slowest_time_constant
     t_band = m.motor.settling_time_1pct  # the horizon when not settled
     add(
         case,
-        "position/creep",
+        "position",
+        "creep",
         tau,
         lim.creep_factor * t_band,
         "<=",
         f"slowest time constant {tau:.4g} s against the 1 % settling time {t_band:.4g} s"
         + ("" if m.motor.settled_1pct else " (not settled: the horizon)"),
     )
-    add(case, "position/motor_overshoot", m.motor.overshoot, lim.position_overshoot, "<=")
+    add(case, "position", "motor_overshoot", m.motor.overshoot, lim.position_overshoot, "<=")
     add(
         case,
-        "position/settling_1pct",
+        "position",
+        "settling_1pct",
         ts * f_ar,
         lim.position_settling,
         "<=",
@@ -170,14 +186,15 @@ def goal_checks(
             if rob is not None and rob.stable:
                 add(
                     case,
-                    "velocity/load_iae",
+                    "velocity",
+                    "load_iae",
                     v.load_iae,
                     limits.load_iae_ratio * rob.load_iae,
                     "<=",
                     f"{v.load_iae / rob.load_iae:.3g} x the robust PI's {rob.load_iae:.4g}",
                 )
             else:
-                add(case, "velocity/load_iae", v.load_iae, math.nan, "<=", "no robust PI yardstick")
+                add(case, "velocity", "load_iae", v.load_iae, math.nan, "<=", "no robust PI yardstick")
             _damping(add, case, "velocity", v, limits, False)
             ref = reference_pi.get(case)
             ref_ok = ref is not None and ref.stable
@@ -185,18 +202,20 @@ def goal_checks(
             ts = _settle_1pct(v.link)
             add(
                 case,
-                "velocity/link_settling_1pct",
+                "velocity",
+                "link_settling_1pct",
                 ts,
                 limits.settling_ratio * ts_ref,
                 "<=",
                 f"reference-tuned PI {ts_ref:.4g} s" if ref_ok else "no reference PI yardstick",
             )
-            add(case, "velocity/link_overshoot", v.link.overshoot, limits.overshoot, "<=")
-            add(case, "velocity/motor_overshoot", v.motor.overshoot, limits.overshoot, "<=")
+            add(case, "velocity", "link_overshoot", v.link.overshoot, limits.overshoot, "<=")
+            add(case, "velocity", "motor_overshoot", v.motor.overshoot, limits.overshoot, "<=")
             ip = ref.current_peak if ref_ok else math.nan
             add(
                 case,
-                "velocity/current_peak",
+                "velocity",
+                "current_peak",
                 v.current_peak,
                 limits.current_peak_ratio * ip,
                 "<=",
@@ -230,8 +249,8 @@ def pi_goal_checks(
         v = velocity.get(case)
         if v is not None and _stable(add, case, "velocity", v):
             _damping(add, case, "velocity", v, limits, True)
-            add(case, "velocity/link_overshoot", v.link.overshoot, limits.overshoot, "<=")
-            add(case, "velocity/motor_overshoot", v.motor.overshoot, limits.overshoot, "<=")
+            add(case, "velocity", "link_overshoot", v.link.overshoot, limits.overshoot, "<=")
+            add(case, "velocity", "motor_overshoot", v.motor.overshoot, limits.overshoot, "<=")
         p = None if position is None else position.get(case)
         if p is not None and _stable(add, case, "position", p):
             _damping(add, case, "position", p, limits, True)

@@ -261,13 +261,12 @@ def failed_cells(
     for c in result.checks:
         if c.passed or c.point is None or c.point.kind != kind:
             continue
-        parts = c.name.split("/")
-        if len(parts) < 3 or parts[0] != scope or parts[1] != loop:
+        if c.stage != scope or c.case is not None or c.loop != loop:
             continue
         idx = tuple(int(i) for i in c.point.index)
-        if parts[2] == "stable":
+        if c.metric == "stable":
             out[idx] = "UNSTABLE"
-        elif want is not None and parts[2] == want and out.get(idx) != "UNSTABLE":
+        elif want is not None and c.metric == want and out.get(idx) != "UNSTABLE":
             out[idx] = "FAIL"
     return out
 
@@ -450,7 +449,9 @@ def failed_cells_gamma(result: VerifyResult, loop: str) -> dict:
     return {
         tuple(int(i) for i in c.point.index): "FAIL"
         for c in result.checks
-        if not c.passed and c.point is not None and c.name == f"grid/{loop}/gamma_ratio"
+        if not c.passed
+        and c.point is not None
+        and (c.stage, c.case, c.loop, c.metric) == ("grid", None, loop, "gamma_ratio")
     }
 
 
@@ -764,11 +765,7 @@ def _verification_arrays(result: VerifyResult) -> dict[str, np.ndarray]:
         out[f"{loop}_closed_loop_norm_recomputed"] = g
     fails = np.zeros(shape, dtype=np.int64)
     for c in result.failed:
-        if (
-            c.point is not None
-            and c.point.kind == "grid"
-            and c.name.split("/")[0] in ("grid", "delay", "box")
-        ):
+        if c.point is not None and c.point.kind == "grid" and c.stage in ("grid", "delay", "box"):
             fails[tuple(c.point.index)] += 1
     out["failed_checks"] = fails
     return out

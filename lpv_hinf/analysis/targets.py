@@ -1,7 +1,8 @@
 """The targets a delivered loop must meet: one definition for ``schedule``, ``verify`` and ``design``.
 
 A *check* is one value against one limit (:class:`Check`; ``passed`` follows from
-the value, the limit and the relation).  :func:`loop_checks` turns the metrics of
+the value, the limit and the relation by one rule, :func:`verdict`), named by what it
+is about (``stage``, ``case``, ``loop``, ``metric``).  :func:`loop_checks` turns the metrics of
 both loops of the cascade (velocity, and position around it) at one point into
 the list of checks; the limits are the ``[thresholds]`` of
 ``lpv_hinf/data/verify_defaults.toml`` (:func:`default_thresholds`), the same
@@ -58,6 +59,10 @@ __all__ = [
     "parse_thresholds",
     "default_thresholds",
     "Point",
+    "RELATIONS",
+    "verdict",
+    "check_name",
+    "describe_check",
     "Check",
     "loop_checks",
     "loop_stability",
@@ -194,25 +199,107 @@ def _num(x: Any) -> Any:
     return x
 
 
-@dataclass
+#: The relations a check can state between its value and its limit.
+RELATIONS = ("<=", ">=", "stable")
+
+
+def verdict(value: float, limit: float, relation: str) -> bool:
+    """Whether ``value`` meets ``limit`` under ``relation``: the one rule every check is judged by.
+
+    * ``">="``: ``value >= limit``;
+    * ``"<="``: ``value <= limit`` and ``value`` is bounded: an unbounded value (``+inf``,
+      e.g. a response that has not settled, a diverged simulation, the norm of an
+      unstable closed loop) never passes, even against an unbounded limit;
+    * ``"stable"``: ``value < limit`` (a spectral radius below 1, or a spectral abscissa
+      below 0; ``-inf`` passes).
+
+    A NaN value or limit never passes (a quantity that could not be computed, or a
+    yardstick that is missing).
+
+    Raises
+    ------
+    ValueError
+        An unknown relation.
+    """
+    v, lim = float(value), float(limit)
+    if relation == ">=":
+        return v >= lim
+    if relation == "<=":
+        return v <= lim and v != math.inf
+    if relation == "stable":
+        return v < lim
+    raise ValueError(f"unknown relation {relation!r} (known: {', '.join(RELATIONS)})")
+
+
+def check_name(stage: str, case: str | None, loop: str | None, metric: str) -> str:
+    """The name of a check: its non-empty parts ``stage/case/loop/metric`` joined by ``/``."""
+    return "/".join(p for p in (stage, case, loop, metric) if p)
+
+
+def describe_check(name: str, where: str, value: float, limit: float, relation: str, note: str = "") -> str:
+    """One line for a check (also for a check record read back from a file)."""
+    if relation == "stable":
+        kind = "spectral radius" if limit == 1.0 else "largest real part of the poles"
+        what = f"{kind} {_fmt(value)} (must be < {_fmt(limit)})"
+    else:
+        what = f"{_fmt(value)} (limit {relation} {_fmt(limit)})"
+    note = f"; {note}" if note else ""
+    return f"{name} at {where}: {what}{note}"
+
+
+@dataclass(frozen=True, kw_only=True)
 class Check:
-    """One evaluated check.
+    """One evaluated check: a value against a limit, and what it is about.
+
+    Identity (the name ``stage/case/loop/metric`` is made of the parts that are set,
+    e.g. ``grid/velocity/disk_margin``, ``box/stable``, ``moving/sweep/growth``,
+    ``goal/discrete/position/creep``):
+
+    ``stage``
+        Where the check was made: ``"grid"``, ``"mesh"``, ``"continuous"``,
+        ``"discrete"``, ``"delay"``, ``"box"``, ``"moving"``, ``"baseline"``,
+        ``"robust_pi"``, ``"goal"``, ``"pi"``, ... (``""`` for none).
+    ``case``
+        A sub-case of the stage, or None: the metrics case of a goal
+        (``"continuous"``, ``"discrete_plus30"``, ...) or the moving-parameter
+        simulation (``"example"``, ``"sweep"``, ``"fast"``).
+    ``loop``
+        ``"velocity"``, ``"position"``, or None for a check of the whole cascade.
+    ``metric``
+        What is checked (``"stable"``, ``"disk_margin"``, ``"gamma_ratio"``, ...).
 
     ``relation`` is ``">="`` or ``"<="`` (value against limit) or ``"stable"``:
     the value is the spectral radius of a discrete closed loop (limit 1) or the
     spectral abscissa (largest real part of the poles) of a continuous one
-    (limit 0), and must be below the limit.  ``informational`` checks are
-    reported but never make a run fail.
+    (limit 0), and must be below the limit.  :attr:`passed` follows from the
+    value, the limit and the relation by :func:`verdict`, so it cannot disagree
+    with them.  ``informational`` checks are reported but never make a run fail.
     """
 
-    name: str
-    point: Point | None
+    stage: str
+    case: str | None = None
+    loop: str | None = None
+    metric: str
+    point: Point | None = None
     value: float
     limit: float
     relation: str
-    passed: bool
     informational: bool = False
     note: str = ""
+
+    def __post_init__(self) -> None:
+        if self.relation not in RELATIONS:
+            raise ValueError(f"unknown relation {self.relation!r} (known: {', '.join(RELATIONS)})")
+
+    @property
+    def name(self) -> str:
+        """``stage/case/loop/metric`` (the parts that are set), as in reports and verify.json."""
+        return check_name(self.stage, self.case, self.loop, self.metric)
+
+    @property
+    def passed(self) -> bool:
+        """The verdict (:func:`verdict` of value, limit and relation)."""
+        return verdict(self.value, self.limit, self.relation)
 
     @property
     def slack(self) -> float:
@@ -248,17 +335,10 @@ class Check:
         """The point's label, or what a check without a point is about."""
         if self.point is not None:
             return self.point.label()
-        return "the simulation" if self.name.startswith("moving/") else "the table"
+        return "the simulation" if self.stage == "moving" else "the table"
 
     def describe(self) -> str:
-        where = self.where()
-        if self.relation == "stable":
-            kind = "spectral radius" if self.limit == 1.0 else "largest real part of the poles"
-            what = f"{kind} {_fmt(self.value)} (must be < {_fmt(self.limit)})"
-        else:
-            what = f"{_fmt(self.value)} (limit {self.relation} {_fmt(self.limit)})"
-        note = f"; {self.note}" if self.note else ""
-        return f"{self.name} at {where}: {what}{note}"
+        return describe_check(self.name, self.where(), self.value, self.limit, self.relation, self.note)
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -333,15 +413,21 @@ def loop_checks(
     out: list[Check] = []
     stable_limit = 0.0 if continuous else 1.0
 
-    def add(name: str, value: float, limit: float, rel: str, note: str = "") -> None:
+    def add(loop: str, metric: str, value: float, limit: float, rel: str, note: str = "") -> None:
         v = float(value) if value is not None else math.nan
-        if rel == "stable":
-            ok = math.isfinite(v) and v < limit
-        elif rel == ">=":
-            ok = v >= limit
-        else:
-            ok = v <= limit
-        out.append(Check(f"{scope}/{name}", point, v, float(limit), rel, bool(ok), informational, note))
+        out.append(
+            Check(
+                stage=scope,
+                loop=loop,
+                metric=metric,
+                point=point,
+                value=v,
+                limit=float(limit),
+                relation=rel,
+                informational=informational,
+                note=note,
+            )
+        )
 
     for loop in LOOPS:
         m = metrics[loop]
@@ -349,20 +435,21 @@ def loop_checks(
             r = radius[loop]
         else:
             r = (-math.inf if continuous else 0.0) if m.stable else math.inf
-        add(f"{loop}/stable", r, stable_limit, "stable")
+        add(loop, "stable", r, stable_limit, "stable")
         if not m.stable:
             continue
-        add(f"{loop}/disk_margin", m.disk_margin, th.disk_margin, ">=")
-        add(f"{loop}/sensitivity_peak", m.sensitivity_peak, th.sensitivity_peak, "<=")
+        add(loop, "disk_margin", m.disk_margin, th.disk_margin, ">=")
+        add(loop, "sensitivity_peak", m.sensitivity_peak, th.sensitivity_peak, "<=")
         if math.isfinite(th.complementary_peak):
-            add(f"{loop}/complementary_peak", m.complementary_peak, th.complementary_peak, "<=")
-        add(f"{loop}/zeta_min", m.zeta_min, th.zeta_min, ">=")
-        add(f"{loop}/motor_overshoot", m.motor.overshoot, th.overshoot, "<=")
-        add(f"{loop}/link_overshoot", m.link.overshoot, th.overshoot, "<=")
+            add(loop, "complementary_peak", m.complementary_peak, th.complementary_peak, "<=")
+        add(loop, "zeta_min", m.zeta_min, th.zeta_min, ">=")
+        add(loop, "motor_overshoot", m.motor.overshoot, th.overshoot, "<=")
+        add(loop, "link_overshoot", m.link.overshoot, th.overshoot, "<=")
         lim = settling * (th.position_settling_factor if loop == "position" else 1.0)
         ts = m.link.settling_time if m.link.settled else math.inf
         add(
-            f"{loop}/link_settling",
+            loop,
+            "link_settling",
             ts * f_ar,
             lim,
             "<=",

@@ -1287,28 +1287,29 @@ def moving_checks(moving: Mapping[str, Any], th: Thresholds, settings: MovingSet
         if info:
             note += f" (fast sweep at {settings.fast_factor:g} x the rate bound: informational)"
         finite = bool(mm.get("finite"))
-        g = float(mm.get("growth", math.inf))
+        # a simulation that diverged has unbounded growth and error: they fail by the verdict rule
+        g = float(mm.get("growth", math.inf)) if finite else math.inf
+        e = float(mm.get("link_error_settled", math.inf)) / settings.amplitude if finite else math.inf
         out.append(
             Check(
-                f"moving/{name}/growth",
-                None,
-                g,
-                th.moving_growth,
-                "<=",
-                finite and g <= th.moving_growth,
+                stage="moving",
+                case=name,
+                metric="growth",
+                value=g,
+                limit=th.moving_growth,
+                relation="<=",
                 informational=info,
                 note=note,
             )
         )
-        e = float(mm.get("link_error_settled", math.inf)) / settings.amplitude
         out.append(
             Check(
-                f"moving/{name}/settled_error",
-                None,
-                e,
-                th.moving_settled_error,
-                "<=",
-                finite and e <= th.moving_settled_error,
+                stage="moving",
+                case=name,
+                metric="settled_error",
+                value=e,
+                limit=th.moving_settled_error,
+                relation="<=",
                 informational=info,
                 note="largest link error before a reference change / amplitude",
             )
@@ -1590,14 +1591,15 @@ def _progress(items: list[Any], desc: str, enabled: bool) -> Iterator[Any]:
 
 
 def _worst_point(checks: Iterable[Check]) -> dict[str, Any]:
-    loop_checks_ = [c for c in checks if c.point is not None and c.point.kind in ("grid", "mesh")]
     loop_checks_ = [
         c
-        for c in loop_checks_
-        if len(c.name.split("/")) == 3
-        and c.name.split("/")[0] in ("grid", "mesh")
-        and c.name.split("/")[1] in _LOOPS
-        and not c.name.endswith("gamma_ratio")
+        for c in checks
+        if c.point is not None
+        and c.point.kind in ("grid", "mesh")
+        and c.stage in ("grid", "mesh")
+        and c.case is None
+        and c.loop in _LOOPS
+        and c.metric != "gamma_ratio"
     ]
     if not loop_checks_:
         return {}
@@ -1712,7 +1714,18 @@ def _grid_unit(ctx: _Context, pt: Point) -> tuple[dict[str, Any], list[Check]]:
     if ctx.status[idx] != 0:
         reason = str(table.status_reason[idx])
         rec["status_reason"] = reason
-        checks.append(Check("grid/status", pt, 1.0, 0.0, "<=", False, note=f"design failed: {reason}"))
+        # value 1 (failed) against limit 0: a point the schedule job could not design fails
+        checks.append(
+            Check(
+                stage="grid",
+                metric="status",
+                point=pt,
+                value=1.0,
+                limit=0.0,
+                relation="<=",
+                note=f"design failed: {reason}",
+            )
+        )
         return rec, checks
     Cv, Cp = _controllers(ctx.schedule, pt.params)
     Fv, Fp = _prefilters(ctx.schedule, pt.params)
@@ -1725,7 +1738,17 @@ def _grid_unit(ctx: _Context, pt: Point) -> tuple[dict[str, Any], list[Check]]:
             Kv, Kp = (continuous_controller(table, lp, idx) for lp in _LOOPS)
             Fcv, Fcp = (continuous_prefilter(table, lp, idx) for lp in _LOOPS)
         except LpvHinfError as exc:
-            checks.append(Check("continuous/controller", pt, math.nan, math.nan, "<=", False, note=str(exc)))
+            checks.append(
+                Check(
+                    stage="continuous",
+                    metric="controller",
+                    point=pt,
+                    value=math.nan,
+                    limit=math.nan,
+                    relation="<=",
+                    note=str(exc),
+                )
+            )
         else:
             rec["continuous_metrics"], cs = _evaluate_point(
                 "continuous",
@@ -1745,7 +1768,17 @@ def _grid_unit(ctx: _Context, pt: Point) -> tuple[dict[str, Any], list[Check]]:
         try:
             g = gamma_recheck(table, idx, ctx.gamma_loops)
         except (LpvHinfError, ArithmeticError, np.linalg.LinAlgError) as exc:
-            checks.append(Check("grid/gamma", pt, math.nan, 1 + th.gamma_rtol, "<=", False, note=str(exc)))
+            checks.append(
+                Check(
+                    stage="grid",
+                    metric="gamma",
+                    point=pt,
+                    value=math.nan,
+                    limit=1 + th.gamma_rtol,
+                    relation="<=",
+                    note=str(exc),
+                )
+            )
         else:
             checked = dict(g)
             for lp in _LOOPS:  # a loop without the data: NaN numbers and the reason
@@ -1759,17 +1792,39 @@ def _grid_unit(ctx: _Context, pt: Point) -> tuple[dict[str, Any], list[Check]]:
                 note = f"||T_wz|| = {_fmt(gl['norm'])}, gamma = {_fmt(gl['gamma'])}"
                 if not math.isfinite(gl["norm"]):
                     note += " (closed loop of the stored plant and controller unstable)"
-                ok = bool(np.isfinite(r) and r <= 1 + th.gamma_rtol)
-                checks.append(Check(f"grid/{lp}/gamma_ratio", pt, r, 1 + th.gamma_rtol, "<=", ok, note=note))
+                checks.append(
+                    Check(
+                        stage="grid",
+                        loop=lp,
+                        metric="gamma_ratio",
+                        point=pt,
+                        value=r,
+                        limit=1 + th.gamma_rtol,
+                        relation="<=",
+                        note=note,
+                    )
+                )
     d = delay_check(axis, Cv, Cp, Ts, Fv)
     rec["delay"] = d
     for lp in _LOOPS:
         rho = d[f"{lp}_radius"]
-        checks.append(Check(f"delay/{lp}/stable", pt, rho, 1.0, "stable", rho < 1.0))
-        if rho < 1.0:
+        stable = Check(
+            stage="delay", loop=lp, metric="stable", point=pt, value=rho, limit=1.0, relation="stable"
+        )
+        checks.append(stable)
+        if stable.passed:
             dm = d[f"{lp}_disk_margin"]
-            ok = dm >= th.delay_disk_margin
-            checks.append(Check(f"delay/{lp}/disk_margin", pt, dm, th.delay_disk_margin, ">=", ok))
+            checks.append(
+                Check(
+                    stage="delay",
+                    loop=lp,
+                    metric="disk_margin",
+                    point=pt,
+                    value=dm,
+                    limit=th.delay_disk_margin,
+                    relation=">=",
+                )
+            )
     return rec, checks
 
 
@@ -1798,11 +1853,22 @@ def _box_unit(ctx: _Context, pt: Point) -> tuple[dict[str, Any], list[Check]]:
     Fv = _prefilters(ctx.schedule, pt.params)[0]
     b = box_search(ctx.plant.at_index(pt.index), Cv, Cp, ctx.Ts, ctx.cfg.box, Fv)
     rho = max(b["velocity_radius"], b["position_radius"])
-    checks = [Check("box/stable", pt, rho, 1.0, "stable", bool(b["stable"]), note=_box_note(b))]
-    if b["stable"]:
-        lim = ctx.th.box_disk_margin
-        ok = b["worst_score"] >= lim
-        checks.append(Check("box/disk_margin", pt, b["worst_score"], lim, ">=", ok, note=_box_note(b)))
+    note = _box_note(b)
+    checks = [
+        Check(stage="box", metric="stable", point=pt, value=rho, limit=1.0, relation="stable", note=note)
+    ]
+    if checks[0].passed:
+        checks.append(
+            Check(
+                stage="box",
+                metric="disk_margin",
+                point=pt,
+                value=b["worst_score"],
+                limit=ctx.th.box_disk_margin,
+                relation=">=",
+                note=note,
+            )
+        )
     return b, checks
 
 
@@ -2058,7 +2124,17 @@ def _evaluate_point(
             radius = loop_radius(axis, Cv, Cp, Ts, Fv)
     except (ArithmeticError, np.linalg.LinAlgError) as exc:
         note = f"metrics could not be computed ({type(exc).__name__}: {str(exc).strip()[:120]})"
-        return None, [Check(f"{scope}/metrics", pt, math.nan, math.nan, "<=", False, informational, note)]
+        failed = Check(
+            stage=scope,
+            metric="metrics",
+            point=pt,
+            value=math.nan,
+            limit=math.nan,
+            relation="<=",
+            informational=informational,
+            note=note,
+        )
+        return None, [failed]
     checks = loop_checks(
         scope,
         pt,

@@ -844,7 +844,14 @@ def design_checks(d: AxisDesign) -> list[Any]:
         for case, m in L.metrics.items():
             if case.endswith("plus30"):
                 checks.append(
-                    Check(f"{case}/{L.loop}/stable", None, float(m.stable), 1.0, ">=", bool(m.stable))
+                    Check(
+                        stage=case,
+                        loop=L.loop,
+                        metric="stable",
+                        value=float(m.stable),
+                        limit=1.0,
+                        relation=">=",
+                    )
                 )
     return checks
 

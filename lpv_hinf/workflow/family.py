@@ -1029,7 +1029,7 @@ def target_report(grid: GridFile, ok: list[PointResult], *, max_lines: int = 20)
     The failed checks are printed as ``lpv-hinf verify`` prints them
     (``FAIL grid/velocity/zeta_min at grid (i, j) (...): value (limit ...)``).
     """
-    from ..analysis.targets import Check
+    from ..analysis.targets import describe_check
 
     below = [r for r in ok if not _targets_met(r)]
     n_checks = max((r.n_checks for r in ok), default=0)
@@ -1054,16 +1054,9 @@ def target_report(grid: GridFile, ok: list[PointResult], *, max_lines: int = 20)
         for c in r.failed_checks or []:
             if shown >= max_lines:
                 break
-            chk = Check(
-                c["name"],
-                _point_label(grid, r.index),
-                c["value"],
-                c["limit"],
-                c["relation"],
-                False,
-                note=c.get("note", ""),
-            )
-            lines.append(f"  FAIL {chk.describe()}")
+            where = _point_label(grid, r.index).label()
+            text = describe_check(c["name"], where, c["value"], c["limit"], c["relation"], c.get("note", ""))
+            lines.append(f"  FAIL {text}")
             shown += 1
     total = sum(len(r.failed_checks or [1]) for r in below)
     if total > shown:
