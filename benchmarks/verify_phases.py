@@ -105,7 +105,7 @@ def main() -> None:
         gains, Cv, Cp = V.baseline_at(axis, Ts, V.table_specs(table))
         V.point_metrics(axis, Cv, Cp, Ts)
         Kv, Kp = (V.continuous_controller(table, lp, pt.index) for lp in V._LOOPS)
-        hv = V.metrics_record(V.continuous_metrics(axis, Kv, Kp, nyquist=math.pi / Ts), 1.0)["velocity"]
+        hv = V.continuous_metrics(axis, Kv, Kp, nyquist=math.pi / Ts)["velocity"]
         _, Crv = V.robust_baseline_at(axis, Ts, hv)
         V.point_metrics(axis, Crv, Cp, Ts)
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -44,11 +45,11 @@ def main() -> None:
         g, _, _ = V.baseline_at(axis, Ts, None)
         if bounds is None:
             Kv, Kp = (V.continuous_controller(table, lp, pt.index) for lp in V._LOOPS)
-            m = V.metrics_record(V.continuous_metrics(axis, Kv, Kp, nyquist=math.pi / Ts), 1.0)["velocity"]
-            hv = {k: m[k] for k in ("zeta_min", "disk_margin", "noise_gain")}
+            m = V.continuous_metrics(axis, Kv, Kp, nyquist=math.pi / Ts)["velocity"]
+            hv = {k: float(getattr(m, k)) for k in ("zeta_min", "disk_margin", "noise_gain")}
         else:
             hv = bounds[key]["hv"]
-        rg, _ = V.robust_baseline_at(axis, Ts, hv)
+        rg, _ = V.robust_baseline_at(axis, Ts, SimpleNamespace(**hv))
         out[key] = {"hv": hv, "ref": g, "ref_cost": B.tune_pi(axis, specs_from_axis(axis))[2], "robust": rg}
         print(key, g, rg, flush=True)
     with open(args.out, "w") as f:

@@ -238,7 +238,7 @@ def test_the_table_carries_what_the_gamma_recheck_needs(strict_run):
     for lp in ("velocity", "position"):
         gp = t.genplant[lp]
         assert (gp["nmeas"], gp["ncon"]) == (1, 1) and gp["order"][0, 0] == gp["A"].shape[-1]
-        assert g[lp]["gamma_opt"] * (1 - 1e-3) <= g[lp]["norm"] <= g[lp]["gamma"] * 1.05, g[lp]
+        assert g[lp].gamma_opt * (1 - 1e-3) <= g[lp].norm <= g[lp].gamma * 1.05, g[lp]
 
 
 def test_allow_failures_exits_0(one_point_grid, strict_run, tmp_path, capsys):

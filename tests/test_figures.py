@@ -381,13 +381,18 @@ def test_weights_plot_without_gamma(paper_axis, tmp_path, captured):
 def test_missing_heatmap_values_say_why():
     from types import SimpleNamespace
 
+    from lpv_hinf.analysis.metrics import LoopMetrics, StepMetrics
     from lpv_hinf.analysis.report import missing_reasons
+    from lpv_hinf.analysis.targets import Point
+    from lpv_hinf.analysis.verify_records import GridRecord, PointMetrics
 
-    def rec(i, stable, settled, value):
-        m = {"stable": stable, "link": {"settled": settled}, "link_settling_far": value}
-        return {"point": {"index": [i]}, "metrics": {"velocity": m}}
+    def rec(i, stable, settled):
+        step = StepMetrics(0.0, 0.1, 0.4, settled, 1.0)  # settles at 0.4 s: 0.8 / f_ar at f_ar = 2 Hz
+        m = LoopMetrics(stable, step, step, 0.3, 40.0, 0.0, 1.4, 1.1, 8.0, 60.0, 0.8, 0.2, 0.01, False)
+        return GridRecord(
+            Point("grid", (i,), {"link_inertia": 1.0 + i}), 2.0, 0, metrics=PointMetrics(2.0, m, m)
+        )
 
-    res = SimpleNamespace(
-        grid=[rec(0, True, True, 0.8), rec(1, True, False, None), rec(2, False, False, None)]
-    )
+    res = SimpleNamespace(grid=[rec(0, True, True), rec(1, True, False), rec(2, False, False)])
+    assert res.grid[0].metrics.value("velocity", "link_settling_far") == pytest.approx(0.8, rel=1e-12)
     assert missing_reasons(res, "velocity", "link_settling_far") == {(1,): "not settled", (2,): "unstable"}

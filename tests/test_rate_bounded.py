@@ -138,8 +138,8 @@ def test_rate_bounded_schedule_end_to_end(grid_path, tmp_path):
     assert info["max_frozen_norm"] <= info["gamma"] * (1 + 1e-6)
     for idx in np.ndindex(*table.axes["link_inertia"].shape):
         r = gamma_recheck(table, idx, ("velocity",))["velocity"]
-        assert r["gamma"] == pytest.approx(info["gamma"], rel=1e-12)
-        assert r["norm"] <= 1.01 * info["gamma"], (idx, r)
+        assert r.gamma == pytest.approx(info["gamma"], rel=1e-12)
+        assert r.norm <= 1.01 * info["gamma"], (idx, r)
     with h5py.File(out) as f:
         assert "Wu" in f.attrs["velocity_synthesis"]
 

@@ -308,8 +308,8 @@ def test_gamma_recheck_pass_and_fail(tmp_path, axis, pi_path):
     ratios = [c for c in res.checks if c.name.endswith("gamma_ratio")]
     assert len(ratios) == 8 and all(c.passed for c in ratios)
     assert all(abs(c.value - 1 / 1.02) < 1e-6 for c in ratios)  # both sides computed the same norm
-    rec = res.grid[0]["gamma"]["velocity"]
-    assert rec["norm"] == pytest.approx(rec["gamma"] / 1.02, rel=1e-6)
+    rec = res.grid[0].gamma["velocity"]
+    assert rec.norm == pytest.approx(rec.gamma / 1.02, rel=1e-6)
     low = make_table(tmp_path / "low.h5", axis, gamma_factor=0.5)  # gamma claims half the true norm
     res = V.verify_table(low, refine=1, config=cfg, quick=True, progress=False)
     bad = {c.name for c in res.failed}
@@ -411,18 +411,18 @@ def test_box_and_delay(tmp_path, axis):
     Cp = sos_ss(discretize(control.tf([KPP], [1.0]), TS), TS)
     box = V.BoxSettings(samples=3, optimizer_evaluations=8)
     ok = V.box_search(axis, Cv, Cp, TS, box)
-    assert ok["stable"] and ok["worst_score"] > 0.4 and ok["evaluations"] >= 8
-    assert set(ok["worst"]) == {"link_inertia", "stiffness", "motor_inertia"}
+    assert ok.stable and ok.worst_score > 0.4 and ok.evaluations >= 8
+    assert set(ok.worst) == {"link_inertia", "stiffness", "motor_inertia"}
     assert V.box_search(axis, Cv, Cp, TS, box) == ok  # deterministic
     d = V.delay_check(axis, Cv, Cp, TS)
-    assert d["velocity_radius"] < 1 and d["velocity_disk_margin"] > 0.2
+    assert d.velocity_radius < 1 and d.velocity_disk_margin > 0.2
     # a velocity gain near the stability limit: stable at the node, unstable in the box
     hot = sos_ss(_sections(KP * 40, KI), TS)
     nominal = V._robust_eval(axis, hot, Cp, TS)
     assert nominal["velocity_radius"] < 1
     bad = V.box_search(axis, hot, Cp, TS, box)
-    assert not bad["stable"] and bad["worst"]["motor_inertia"]["relative"] < 0
-    assert V.delay_check(axis, hot, Cp, TS)["velocity_radius"] > 1
+    assert not bad.stable and bad.worst["motor_inertia"].relative < 0
+    assert V.delay_check(axis, hot, Cp, TS).velocity_radius > 1
 
 
 def test_box_figures_agree_with_the_full_loop_evaluation(axis):
@@ -472,7 +472,7 @@ def test_box_failure_named_by_verify(tmp_path, axis):
     names = {c.name for c in res.failed}
     assert "box/stable" in names and "delay/velocity/stable" in names
     assert not any(n.startswith("grid/") for n in names), names
-    assert res.moving == {"skipped": "the link-inertia axis has a single value"}
+    assert res.moving.skipped == "the link-inertia axis has a single value" and not res.moving.cases
 
 
 # ---------------------------------------------------------------------------
@@ -494,9 +494,9 @@ def test_cascade_simulation_matches_lti_loop(axis, pi_path):
         ax, sos_ss(_sections(KP, KI), TS), sos_ss(discretize(control.tf([KPP], [1.0]), TS), TS), Ts=TS
     )
     _, y = simulate(loop.sys, 0, (n - 1) * TS)
-    assert not sim["saturated"].any()
-    assert np.max(np.abs(sim["motor_position"] - 0.05 * y[loop.index("motor_position")])) < 1e-9
-    assert np.max(np.abs(sim["link_position"] - 0.05 * y[loop.index("link_position")])) < 1e-9
+    assert not sim.saturated.any()
+    assert np.max(np.abs(sim.motor_position - 0.05 * y[loop.index("motor_position")])) < 1e-9
+    assert np.max(np.abs(sim.link_position - 0.05 * y[loop.index("link_position")])) < 1e-9
 
 
 def test_moving_plant_rescaling_is_exact(pi_path):
@@ -518,25 +518,23 @@ def test_moving_parameter_deterministic_with_figure(tmp_path, pi_path):
     sched, plant = Schedule.from_table(table), V.PlantModel(table)
     a = V.moving_parameter(sched, plant, cfg.moving, progress=False)
     b = V.moving_parameter(sched, plant, cfg.moving, progress=False)
-    assert set(a["cases"]) == {"example", "sweep", "fast"}
-    for name in a["cases"]:
-        assert a["cases"][name]["metrics"] == b["cases"][name]["metrics"]
-        assert np.array_equal(
-            a["cases"][name]["series"]["motor_position"], b["cases"][name]["series"]["motor_position"]
-        )
-    m = a["cases"]["sweep"]["metrics"]
-    assert m["finite"] and m["growth"] < cfg.thresholds.moving_growth and m["twist_peak"] > 0
+    assert set(a.cases) == {"example", "sweep", "fast"}
+    for name in a.cases:
+        assert a.cases[name].metrics == b.cases[name].metrics
+        assert np.array_equal(a.cases[name].series.motor_position, b.cases[name].series.motor_position)
+    m = a.cases["sweep"].metrics
+    assert m.finite and m.growth < cfg.thresholds.moving_growth and m.twist_peak > 0
     checks = V.moving_checks(a, cfg.thresholds, cfg.moving)
     assert len(checks) == 6 and all(c.passed for c in checks), [c.describe() for c in checks]
-    jl = a["cases"]["sweep"]["series"]["link_inertia"]
+    jl = a.cases["sweep"].series.parameters["link_inertia"]
     assert jl.min() == pytest.approx(JL[0]) and jl.max() == pytest.approx(JL[1], rel=1e-3)
-    assert np.max(np.abs(np.diff(jl))) / TS == pytest.approx(a["mapping"]["rate_bound"], rel=1e-6)
-    ex = a["cases"]["example"]["series"]["link_inertia"]
+    assert np.max(np.abs(np.diff(jl))) / TS == pytest.approx(a.mapping.rate_bound, rel=1e-6)
+    ex = a.cases["example"].series.parameters["link_inertia"]
     assert JL[0] - 1e-6 <= ex.min() and ex.max() <= JL[1] + 1e-6
-    fig = moving_figure("sweep", a["cases"]["sweep"])
+    fig = moving_figure("sweep", a.cases["sweep"])
     labels = [ln.get_label() for axx in fig.axes for ln in axx.get_lines()]
     assert "motor" in labels and any(lb.startswith("link") for lb in labels) and "link inertia" in labels
-    p = plot_moving("sweep", a["cases"]["sweep"], tmp_path / "moving.png")
+    p = plot_moving("sweep", a.cases["sweep"], tmp_path / "moving.png")
     assert p.stat().st_size > 10000
 
 
@@ -568,9 +566,12 @@ def test_parallel_run_gives_the_sequential_result(tmp_path, axis):
     assert {"grid", "mesh", "box", "delay", "moving", "baseline"} <= {c.stage for c in seq.checks}
     assert not seq.passed and any(c.name == "grid/velocity/stable" for c in seq.failed)
     assert all("baseline" in r for r in a["grid"] if r.get("metrics"))
-    for name, case in seq.moving["cases"].items():
-        for sig, x in case["series"].items():
-            assert np.array_equal(x, par.moving["cases"][name]["series"][sig], equal_nan=True), (name, sig)
+    for name, case in seq.moving.cases.items():
+        for sig, x in case.series.signals().items():
+            assert np.array_equal(x, par.moving.cases[name].series.signals()[sig], equal_nan=True), (
+                name,
+                sig,
+            )
 
 
 def test_moving_parameter_failure(tmp_path, axis):
@@ -587,8 +588,8 @@ def test_moving_parameter_failure(tmp_path, axis):
     failed = {c.name for c in checks if not c.passed and not c.informational}
     # positive feedback runs the axis away at the current limit: the link never follows the reference
     assert {"moving/example/settled_error", "moving/sweep/settled_error"} <= failed
-    sweep = mv["cases"]["sweep"]["metrics"]
-    assert sweep["saturated_fraction"] > 0.5 and sweep["link_error_settled"] > 10 * cfg.moving.amplitude
+    sweep = mv.cases["sweep"].metrics
+    assert sweep.saturated_fraction > 0.5 and sweep.link_error_settled > 10 * cfg.moving.amplitude
 
 
 # ---------------------------------------------------------------------------
@@ -698,9 +699,9 @@ def test_gamma_recheck_closes_the_stored_plant_with_the_stored_controller(tmp_pa
     for idx, k in gains.items():
         g = V.gamma_recheck(t, idx)
         for lp in ("velocity", "position"):
-            assert g[lp]["norm"] == pytest.approx(1.0 / (1.0 + k), rel=1e-8)
-            assert g[lp]["ratio"] == pytest.approx(1.0, rel=1e-8)
-        assert g["velocity"]["order"] == (2 if idx == (1, 1) else 1)
+            assert g[lp].norm == pytest.approx(1.0 / (1.0 + k), rel=1e-8)
+            assert g[lp].ratio == pytest.approx(1.0, rel=1e-8)
+        assert g["velocity"].order == (2 if idx == (1, 1) else 1)
     # a gamma claimed 20 % below the analytic norm is named at its point
     path = _analytic_table(tmp_path / "low.h5", axis, gains, lambda k: 0.8 / (1.0 + k))
     cfg = V.load_config(cfg_file(tmp_path))
@@ -815,17 +816,15 @@ def test_moving_parameter_follows_a_robot_trajectory_file(tmp_path, pi_path):
     mv = V.moving_parameter(
         Schedule.load(pi_path), V.PlantModel(read_table(pi_path)), cfg.moving, progress=False
     )
-    m = mv["mapping"]
-    assert m["arm_path"] == str(traj) and m["arm_inertia_range"] == [900.0, 2100.0]
+    m = mv.mapping
+    assert m.arm_path == str(traj) and m.arm_inertia_range == (900.0, 2100.0)
     lo, hi = JL
-    assert m["scale"] == pytest.approx((hi - lo) / 1200.0) and m["rate_bound"] == pytest.approx(
-        950.0 * m["scale"]
-    )
-    ex = mv["cases"]["example"]
-    assert ex["metrics"]["finite"] and ex["series"]["t"][-1] == pytest.approx(3.0)
+    assert m.scale == pytest.approx((hi - lo) / 1200.0) and m.rate_bound == pytest.approx(950.0 * m.scale)
+    ex = mv.cases["example"]
+    assert ex.metrics.finite and ex.series.t[-1] == pytest.approx(3.0)
     # the simulated inertia is the file's, mapped affinely: its mid value 1500 lands at the axis centre
-    jl = ex["series"]["link_inertia"]
-    assert jl[0] == pytest.approx(lo + (1500.0 - 900.0) * m["scale"], rel=1e-9)
+    jl = ex.series.parameters["link_inertia"]
+    assert jl[0] == pytest.approx(lo + (1500.0 - 900.0) * m.scale, rel=1e-9)
     bad = tmp_path / "bad.toml"
     bad.write_text("[moving]\ntrajectory = 3\n")
     with pytest.raises(V.VerifyConfigError, match="moving.trajectory"):
@@ -919,10 +918,10 @@ def test_reference_checks_use_the_prefilters_feedback_checks_do_not(tmp_path, ax
         mc.link.settling_time * far, rel=1e-9
     )
     # and the figures' loops carry them: the link step response is the plain loop's driven by F r
-    lp = V.loops_at(res, {"kind": "grid", "index": [0, 1], "params": p})
+    lp = V.loops_at(res, V.Point("grid", (0, 1), p))
     n = 3000
-    _, y = simulate(lp["velocity"].sys, 0, (n - 1) * TS)
+    _, y = simulate(lp.velocity.sys, 0, (n - 1) * TS)
     plain_loop = velocity_loop(ax, Cv, Ts=TS)
     rf = control.forced_response(Fvd, U=np.ones(n)).outputs
     want = control.forced_response(plain_loop.sys[plain_loop.index("link_velocity"), 0], U=rf).outputs
-    np.testing.assert_allclose(y[lp["velocity"].index("link_velocity")][:n], want, atol=1e-9)
+    np.testing.assert_allclose(y[lp.velocity.index("link_velocity")][:n], want, atol=1e-9)

@@ -147,6 +147,26 @@ _MODULES: dict[str, tuple[str, ...]] = {
         "baseline_at",
         "verify_table",
     ),
+    "verify_records": (
+        "PointMetrics",
+        "GammaRecheck",
+        "LoopRobustness",
+        "ParameterOffset",
+        "BoxResult",
+        "BaselineRecord",
+        "GridRecord",
+        "MeshRecord",
+        "CascadeSimulation",
+        "MovingMetrics",
+        "MovingCase",
+        "MovingMapping",
+        "MovingPlan",
+        "MovingResult",
+        "ComparedPoint",
+        "Comparison",
+        "CheckSummary",
+        "worst_record",
+    ),
 }
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, _MODULES, globals())

@@ -40,6 +40,7 @@ from ..model.axis import _UNITS as PARAMETER_UNITS  # noqa: E402
 from .metrics import _sens  # noqa: E402
 from .plots import _simulate_quiet, _unstable_note, loop_is_stable, save_figure, settling_label  # noqa: E402
 from .verify import VerifyResult, loops_at  # noqa: E402
+from .verify_records import ComparedPoint, Comparison, GridRecord, MovingCase, PointMetrics  # noqa: E402
 
 __all__ = [
     "HEATMAPS",
@@ -126,17 +127,16 @@ def summary_text(result: VerifyResult, *, max_failures: int = 30) -> str:
         "",
     ]
     rows = result.check_summary()
-    w = max([len(r["name"]) for r in rows] + [5])
+    w = max([len(r.name) for r in rows] + [5])
     lines.append(f"{'check':<{w}}  {'points':>6}  {'failed':>6}  {'worst':>10}  {'limit':>12}  worst at")
     for r in rows:
-        rel = f"< {_g(r['limit'])}" if r["relation"] == "stable" else f"{r['relation']} {_g(r['limit'])}"
-        tag = " (info)" if r["informational"] else ""
-        worst = _g(r["worst_value"]) if r["relation"] != "stable" else _g6(r["worst_value"])
+        rel = f"< {_g(r.limit)}" if r.relation == "stable" else f"{r.relation} {_g(r.limit)}"
+        tag = " (info)" if r.informational else ""
+        worst = _g(r.worst_value) if r.relation != "stable" else _g6(r.worst_value)
         lines.append(
-            f"{r['name']:<{w}}  {r['evaluated']:>6}  {r['failed']:>6}  {worst:>10}  "
-            f"{rel:>12}  {r['worst_label']}{tag}"
+            f"{r.name:<{w}}  {r.evaluated:>6}  {r.failed:>6}  {worst:>10}  {rel:>12}  {r.worst_label}{tag}"
         )
-    mv = result.moving.get("cases", {})
+    mv = result.moving_cases
     if mv:
         lines.append("")
         lines.append(
@@ -144,17 +144,16 @@ def summary_text(result: VerifyResult, *, max_failures: int = 30) -> str:
             "current peak [A]"
         )
         for name, c in mv.items():
-            m = c["metrics"]
+            m = c.metrics
             lines.append(
-                f"                   {name:<8} {_g(m.get('growth')):>7}  {_g(m.get('link_error_max')):>18}  "
-                f"{_g(m.get('link_error_settled')):>13}  {_g(m.get('twist_peak')):>16}  "
-                f"{_g(m.get('current_peak')):>16}"
+                f"                   {name:<8} {_g(m.growth):>7}  {_g(m.link_error_max):>18}  "
+                f"{_g(m.link_error_settled):>13}  {_g(m.twist_peak):>16}  {_g(m.current_peak):>16}"
             )
     for title, comp in _comparisons(result):
         lines.append("")
         lines.append(f"{title} (grid points where each is better):")
         for label, c in comp.items():
-            lines.append(f"  {label:<28} H-inf {len(c['hinf_better']):>3}   PI {len(c['pi_better']):>3}")
+            lines.append(f"  {label:<28} H-inf {len(c.hinf_better):>3}   PI {len(c.pi_better):>3}")
     for n in result.notes:
         lines.append(f"note: {n}")
     lines.append("")
@@ -170,7 +169,7 @@ def summary_text(result: VerifyResult, *, max_failures: int = 30) -> str:
     return "\n".join(lines)
 
 
-def _comparisons(result: VerifyResult) -> list[tuple[str, dict[str, Any]]]:
+def _comparisons(result: VerifyResult) -> list[tuple[str, dict[str, Comparison]]]:
     """The yardstick comparisons that were run: (title, comparison)."""
     pairs = [
         ("H-infinity schedule vs the reference-tuned PI", result.comparison),
@@ -191,14 +190,17 @@ def _where(c: Any) -> str:
 # ---------------------------------------------------------------------------
 
 
-#: Where each source's metrics sit in a grid record of verify.
-_SOURCE_KEYS = {"pi": "baseline", "robust_pi": "robust_baseline"}
+SOURCES = ("hinf", "pi", "robust_pi")
 
 
-def _source_metrics(rec: Mapping[str, Any], source: str) -> Any:
+def _source_metrics(rec: GridRecord, source: str) -> PointMetrics | None:
+    """The metrics of the H-infinity schedule (``"hinf"``) or of a PI yardstick at a grid point."""
     if source == "hinf":
-        return rec.get("metrics")
-    return rec.get(_SOURCE_KEYS[source], {}).get("metrics")
+        return rec.metrics
+    if source not in SOURCES:
+        raise ValueError(f"unknown source {source!r} (known: {', '.join(SOURCES)})")
+    pi = rec.baseline if source == "pi" else rec.robust_baseline
+    return None if pi is None else pi.metrics
 
 
 def grid_array(result: VerifyResult, loop: str, field: str, *, source: str = "hinf") -> np.ndarray:
@@ -208,9 +210,9 @@ def grid_array(result: VerifyResult, loop: str, field: str, *, source: str = "hi
     out = np.full(shape, np.nan)
     for rec in result.grid:
         m = _source_metrics(rec, source)
-        if not m:
+        if m is None:
             continue
-        out[tuple(rec["point"]["index"])] = _f(m[loop].get(field))
+        out[rec.point.index] = m.value(loop, field)
     return out
 
 
@@ -276,12 +278,13 @@ def missing_reasons(result: VerifyResult, loop: str, field: str, *, source: str 
     out: dict[tuple[int, ...], str] = {}
     for rec in result.grid:
         m = _source_metrics(rec, source)
-        if not m or m[loop].get(field) is not None:
+        if m is None or not math.isnan(m.value(loop, field)):
             continue
-        idx = tuple(int(i) for i in rec["point"]["index"])
-        if not m[loop].get("stable", True):
+        idx = tuple(int(i) for i in rec.point.index)
+        lm = m.loop(loop)
+        if not lm.stable:
             out[idx] = "unstable"
-        elif field.startswith("link_settling") and (m[loop].get("link") or {}).get("settled") is False:
+        elif field.startswith("link_settling") and lm.link is not None and not lm.link.settled:
             out[idx] = "not settled"
     return out
 
@@ -415,11 +418,11 @@ def plot_gamma(result: VerifyResult, path: Path) -> Path | None:
     g = {lp: np.full(shape, np.nan) for lp in ("velocity", "position")}
     r = {lp: np.full(shape, np.nan) for lp in ("velocity", "position")}
     for rec in result.grid:
-        if "gamma" not in rec:
+        if rec.gamma is None:
             continue
         for lp in g:
-            g[lp][tuple(rec["point"]["index"])] = _f(rec["gamma"][lp]["gamma"])
-            r[lp][tuple(rec["point"]["index"])] = _f(rec["gamma"][lp]["ratio"])
+            g[lp][rec.point.index] = rec.gamma[lp].gamma
+            r[lp][rec.point.index] = rec.gamma[lp].ratio
     if not np.any(np.isfinite(g["velocity"])):
         return None
     names = list(t.parameter_names)
@@ -467,15 +470,15 @@ def plot_mesh(
     shape = tuple(ref[n].size for n in names)
     arr = np.full(shape, np.nan)
     for rec in result.mesh:
-        if rec.get("metrics"):
-            arr[tuple(rec["point"]["index"])] = _f(rec["metrics"][loop].get(field))
+        if rec.metrics is not None:
+            arr[rec.point.index] = rec.metrics.value(loop, field)
     for rec in result.grid:
-        if rec.get("metrics"):
+        if rec.metrics is not None:
             idx = tuple(
                 i * (result.refine if np.asarray(t.axes[n]).size > 1 else 1)
-                for i, n in zip(rec["point"]["index"], names)
+                for i, n in zip(rec.point.index, names)
             )
-            arr[idx] = _f(rec["metrics"][loop].get(field))
+            arr[idx] = rec.metrics.value(loop, field)
     fin = arr[np.isfinite(arr)]
     vmin, vmax = _colour_range(fin)
     fig, ax = plt.subplots(figsize=(7, 5), constrained_layout=True)
@@ -508,17 +511,17 @@ def plot_mesh(
 def plot_worst(result: VerifyResult, bode_path: Path, step_path: Path) -> tuple[Path, Path] | None:
     """Bode plots (L, S, T of both loops) and step responses at the worst point."""
     w = result.worst
-    if not w:
+    if w is None:
         return None
     try:
-        lp = loops_at(result, w["point"])
+        lp = loops_at(result, w.point)
     except LpvHinfError as exc:  # e.g. the point's cell needs a failed grid point
         result.notes.append(f"no figures of the worst point: {exc}")
         return None
-    label = w["label"]
+    label = w.point.label()
     fig, axs = plt.subplots(2, 2, figsize=(12, 7), constrained_layout=True, sharex="col")
     for k, loop in enumerate(("velocity", "position")):
-        L = lp[loop].L
+        L = lp.loop(loop).L
         S, T = _sens(L)
         Ts = float(L.dt)
         wv = np.logspace(-2, math.log10(0.999 * math.pi / Ts), 2000)
@@ -531,7 +534,7 @@ def plot_worst(result: VerifyResult, bode_path: Path, step_path: Path) -> tuple[
             if name == "L":
                 axs[1, k].semilogx(wv, np.degrees(np.unwrap(np.angle(h))), st, label="arg L")
         axs[0, k].axhline(1.0, color="0.6", lw=0.8)
-        stable = loop_is_stable(lp[loop].sys)
+        stable = loop_is_stable(lp.loop(loop).sys)
         axs[0, k].set_title(
             f"{loop} loop, discrete (Ts {Ts * 1e3:.3g} ms)" + ("" if stable else ": UNSTABLE")
         )
@@ -544,16 +547,14 @@ def plot_worst(result: VerifyResult, bode_path: Path, step_path: Path) -> tuple[
         axs[1, k].set_xlim(wv[0], wv[-1])
         for a in axs[:, k]:
             a.grid(True, which="both", alpha=0.3)
-    fig.suptitle(
-        f"worst point: {label} ({w['check']}): loop gain L, sensitivity S, complementary T", fontsize=10
-    )
+    fig.suptitle(f"worst point: {label} ({w.name}): loop gain L, sensitivity S, complementary T", fontsize=10)
     save_figure(fig, bode_path, dpi=100)
 
     fig, axs = plt.subplots(2, 3, figsize=(15, 6.5), constrained_layout=True)
     cases = (
         (
             "velocity step (1 rad/s)",
-            lp["velocity"],
+            lp.velocity,
             0,
             ("motor_velocity", "link_velocity"),
             1.0,
@@ -561,7 +562,7 @@ def plot_worst(result: VerifyResult, bode_path: Path, step_path: Path) -> tuple[
         ),
         (
             "velocity loop: load step (1 A)",
-            lp["velocity"],
+            lp.velocity,
             1,
             ("motor_velocity", "link_velocity"),
             2.0,
@@ -569,7 +570,7 @@ def plot_worst(result: VerifyResult, bode_path: Path, step_path: Path) -> tuple[
         ),
         (
             "position step (1 rad)",
-            lp["position"],
+            lp.position,
             0,
             ("motor_position", "link_position"),
             3.0,
@@ -613,45 +614,47 @@ def plot_worst(result: VerifyResult, bode_path: Path, step_path: Path) -> tuple[
     return Path(bode_path), Path(step_path)
 
 
-def moving_figure(case: str, data: Mapping[str, Any]) -> Any:
+def moving_figure(case: str, data: MovingCase) -> Any:
     """The figure of one moving-parameter simulation (returned, not saved).
 
     Rows: reference, motor and link positions; twist velocity; link tracking
     error and twist; link inertia and current.
     """
-    s = data["series"]
-    t = s["t"]
+    s = data.series
+    if s is None:
+        raise LpvHinfError(f"moving parameter ({case}): no simulation to draw ({data.error or 'not run'})")
+    t = s.t
     fig, axs = plt.subplots(4, 1, figsize=(11, 10), sharex=True, constrained_layout=True)
-    axs[0].plot(t, s["reference"], color="0.5", lw=1.0, label="reference")
-    axs[0].plot(t, s["motor_position"], label="motor")
-    axs[0].plot(t, s["link_position"], "--", label="link (Kr theta_l)")
+    axs[0].plot(t, s.reference, color="0.5", lw=1.0, label="reference")
+    axs[0].plot(t, s.motor_position, label="motor")
+    axs[0].plot(t, s.link_position, "--", label="link (Kr theta_l)")
     axs[0].set_ylabel("position [rad]")
     axs[0].legend(fontsize=8, loc="upper right")
-    axs[1].plot(t, s["twist_velocity"], label="twist velocity omega_m - Kr omega_l")
+    axs[1].plot(t, s.twist_velocity, label="twist velocity omega_m - Kr omega_l")
     axs[1].set_ylabel("twist velocity [rad/s]")
     axs[1].legend(fontsize=8, loc="upper right")
-    axs[2].plot(t, s["link_position"] - s["reference"], label="link tracking error Kr theta_l - ref")
-    axs[2].plot(t, s["twist"], label="twist Kr delta")
+    axs[2].plot(t, s.link_position - s.reference, label="link tracking error Kr theta_l - ref")
+    axs[2].plot(t, s.twist, label="twist Kr delta")
     axs[2].set_ylabel("error, twist [rad]")
     axs[2].legend(fontsize=8, loc="upper right")
-    axs[3].plot(t, s["link_inertia"], "k", label="link inertia")
+    axs[3].plot(t, s.parameters["link_inertia"], "k", label="link inertia")
     axs[3].set_ylabel("link inertia [kg m^2]")
     axs[3].set_xlabel("time [s]")
     ax2 = axs[3].twinx()
-    ax2.plot(t, s["current"], color="tab:red", lw=0.6, alpha=0.6, label="current")
+    ax2.plot(t, s.current, color="tab:red", lw=0.6, alpha=0.6, label="current")
     ax2.set_ylabel("current [A]", color="tab:red")
     for a in axs:
         a.grid(True, alpha=0.3)
-    m = data["metrics"]
+    m = data.metrics
     fig.suptitle(
-        f"moving parameter ({case}): growth {_g(m['growth'])}, settled link error "
-        f"{_g(m.get('link_error_settled'))} rad, twist peak {_g(m['twist_peak'])} rad (motor-side angles)",
+        f"moving parameter ({case}): growth {_g(m.growth)}, settled link error "
+        f"{_g(m.link_error_settled)} rad, twist peak {_g(m.twist_peak)} rad (motor-side angles)",
         fontsize=10,
     )
     return fig
 
 
-def plot_moving(case: str, data: Mapping[str, Any], path: Path) -> Path:
+def plot_moving(case: str, data: MovingCase, path: Path) -> Path:
     """Save :func:`moving_figure` as PNG."""
     return save_figure(moving_figure(case, data), path, dpi=100)
 
@@ -716,14 +719,12 @@ def html_page(result: VerifyResult, figures: Sequence[Path]) -> str:
         )
         for label, c in comp.items():
 
-            def pts(rows: list[dict[str, Any]]) -> str:
-                return (
-                    ", ".join(f"{tuple(r['index'])}: {_g(r['hinf'])} vs {_g(r['pi'])}" for r in rows) or "-"
-                )
+            def pts(rows: list[ComparedPoint]) -> str:
+                return ", ".join(f"{tuple(r.index)}: {_g(r.hinf)} vs {_g(r.pi)}" for r in rows) or "-"
 
             parts.append(
-                f"<tr><td>{esc(label)}</td><td>{c['better']}</td><td>{esc(pts(c['hinf_better']))}</td>"
-                f"<td>{esc(pts(c['pi_better']))}</td></tr>"
+                f"<tr><td>{esc(label)}</td><td>{c.better}</td><td>{esc(pts(c.hinf_better))}</td>"
+                f"<td>{esc(pts(c.pi_better))}</td></tr>"
             )
         parts.append("</table>")
     parts.append("<h2>Figures</h2>")
@@ -760,8 +761,8 @@ def _verification_arrays(result: VerifyResult) -> dict[str, np.ndarray]:
     for loop in ("velocity", "position"):
         g = np.full(shape, np.nan)
         for rec in result.grid:
-            if "gamma" in rec:
-                g[tuple(rec["point"]["index"])] = _f(rec["gamma"][loop]["norm"])
+            if rec.gamma is not None:
+                g[rec.point.index] = rec.gamma[loop].norm
         out[f"{loop}_closed_loop_norm_recomputed"] = g
     fails = np.zeros(shape, dtype=np.int64)
     for c in result.failed:
@@ -798,13 +799,12 @@ def write_report(result: VerifyResult, directory: str | Path) -> dict[str, Any]:
     if w is not None:
         figures += list(w)
     npz = None
-    cases = result.moving.get("cases", {})
     arrays: dict[str, np.ndarray] = {}
-    for name, c in cases.items():
-        if "series" not in c:
+    for name, c in result.moving_cases.items():
+        if c.series is None:
             continue
         figures.append(plot_moving(name, c, d / f"moving_{name}.png"))
-        for k, v in c["series"].items():
+        for k, v in c.series.signals().items():
             arrays[f"{name}/{k}"] = np.asarray(v)
     if arrays:
         npz = d / "moving.npz"

@@ -68,10 +68,10 @@ import math
 import os
 import sys
 import time
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import control
 import numpy as np
@@ -85,7 +85,7 @@ from ..implement.table import ScheduleTable, grid_shape, read_table
 from ..lti.frequency import freqresp
 from ..lti.norms import hinf_norm, spectral_abscissa
 from ..model.axis import PHYSICAL_NAMES, AxisParameters, anti_resonance, axis_ss
-from .loops import position_loop, velocity_loop
+from .loops import ClosedLoop, position_loop, velocity_loop
 from .metrics import LoopMetrics, disk_margin, response_horizon, step_metrics, step_response, time_grid
 from .targets import (
     DEFAULTS_PATH,
@@ -99,6 +99,26 @@ from .targets import (
     loop_checks,
     loop_stability,
     parse_thresholds,
+)
+from .verify_records import (
+    BaselineRecord,
+    BoxResult,
+    CascadeSimulation,
+    CheckSummary,
+    ComparedPoint,
+    Comparison,
+    GammaRecheck,
+    GridRecord,
+    LoopRobustness,
+    MeshRecord,
+    MovingCase,
+    MovingMapping,
+    MovingMetrics,
+    MovingPlan,
+    MovingResult,
+    ParameterOffset,
+    PointMetrics,
+    worst_record,
 )
 
 __all__ = [
@@ -575,16 +595,10 @@ def table_specs(table: ScheduleTable) -> Any:
         raise LpvHinfError(f"provenance 'specs' cannot be read: {exc}") from None
 
 
-def metrics_record(metrics: Mapping[str, LoopMetrics], f_ar: float) -> dict[str, Any]:
-    """JSON-ready numbers of both loops, plus link settling in units of ``1/f_ar``."""
-    out: dict[str, Any] = {"f_ar_hz": f_ar}
-    for loop, m in metrics.items():
-        d = _jsonable(dataclasses.asdict(m))
-        d["link_settling_far"] = (
-            _num(m.link.settling_time * f_ar) if m.link is not None and m.link.settled else None
-        )
-        out[loop] = d
-    return out
+def metrics_record(metrics: Mapping[str, LoopMetrics], f_ar: float) -> PointMetrics:
+    """The metrics of both loops (``{"velocity": ..., "position": ...}``) with the point's
+    anti-resonance ``f_ar`` [Hz], as a :class:`~lpv_hinf.analysis.verify_records.PointMetrics`."""
+    return PointMetrics(float(f_ar), metrics["velocity"], metrics["position"])
 
 
 # ---------------------------------------------------------------------------
@@ -696,7 +710,7 @@ def gamma_availability(table: ScheduleTable) -> dict[str, str]:
 
 def gamma_recheck(
     table: ScheduleTable, index: tuple[int, ...], loops: Iterable[str] = _LOOPS
-) -> dict[str, dict[str, float]]:
+) -> dict[str, GammaRecheck]:
     """Closed-loop ``||T_wz||_inf`` of the delivered continuous controllers, from the table alone.
 
     The generalized plant the synthesis used (``/<loop>/genplant``) is closed
@@ -707,7 +721,7 @@ def gamma_recheck(
 
     Returns
     -------
-    dict
+    dict of str to GammaRecheck
         Per loop: ``gamma`` and ``gamma_opt`` (from the table), ``norm`` (the
         recomputed value), ``ratio = norm / gamma`` and ``order`` (of the plant).
     """
@@ -720,13 +734,7 @@ def gamma_recheck(
         norm = hinf_norm(cl)[0]
         gamma = float(np.asarray(table.point_data.get(f"{loop}/gamma", nan))[index])
         gopt = float(np.asarray(table.point_data.get(f"{loop}/gamma_opt", nan))[index])
-        out[loop] = {
-            "gamma": gamma,
-            "gamma_opt": gopt,
-            "norm": norm,
-            "ratio": norm / gamma,
-            "order": int(P.nstates),
-        }
+        out[loop] = GammaRecheck(gamma, gopt, norm, norm / gamma, int(P.nstates))
     return out
 
 
@@ -788,7 +796,7 @@ def box_search(
     Ts: float,
     box: BoxSettings,
     Fv: control.LTI | None = None,
-) -> dict[str, Any]:
+) -> BoxResult:
     """Worst case of stability and disk margin over the uncertainty box of one point.
 
     The controllers stay fixed; the plant parameters named in ``box.relative``
@@ -808,9 +816,9 @@ def box_search(
 
     Returns
     -------
-    dict
+    BoxResult
         ``worst_score``, ``worst_loop``, ``stable``, ``worst`` (parameter values and
-        relative offsets), the two disk margins and radii there, ``evaluations``.
+        relative offsets), the two disk margins and radii there (``loops``), ``evaluations``.
     """
     from scipy.optimize import minimize
 
@@ -820,7 +828,7 @@ def box_search(
     if not names:
         ev = _robust_eval(axis, Cv, Cp, Ts, Fv)
         s, loop = _score(ev)
-        return {"worst_score": s, "worst_loop": loop, "stable": s > 0, "worst": {}, **ev, "evaluations": 1}
+        return BoxResult(s, loop, {}, LoopRobustness(**ev), 1)
     nominal = axis.as_dict()
     half = np.array([box.relative[n] for n in names])
     cache: dict[tuple[float, ...], tuple[float, str, dict[str, float]]] = {}
@@ -866,19 +874,10 @@ def box_search(
     ax_w = axis_of(worst_x)
     ev = _robust_eval(ax_w, Cv, Cp, Ts, Fv)  # the reported numbers: the full computation
     s, loop = _score(ev)
-    return {
-        "worst_score": s,
-        "worst_loop": loop,
-        "stable": s > 0,
-        "worst": {
-            n: {"value": getattr(ax_w, n), "relative": float(h * xi)}
-            for n, h, xi in zip(names, half, worst_x)
-        },
-        **ev,
-        "evaluations": len(cache),
-        "optimizer": optimizer,
-        "screening_score": screening,
+    worst_plant = {
+        n: ParameterOffset(getattr(ax_w, n), float(h * xi)) for n, h, xi in zip(names, half, worst_x)
     }
+    return BoxResult(s, loop, worst_plant, LoopRobustness(**ev), len(cache), optimizer, screening)
 
 
 def delay_check(
@@ -887,7 +886,7 @@ def delay_check(
     Cp: control.StateSpace,
     Ts: float,
     Fv: control.LTI | None = None,
-) -> dict[str, float]:
+) -> LoopRobustness:
     """Both loops with one extra sample of computational delay (``z^-1`` after the velocity controller).
 
     The current command computed from the samples at ``k`` is applied at
@@ -895,7 +894,7 @@ def delay_check(
     """
     z1 = control.ss(control.tf([1.0], [1.0, 0.0], Ts))
     Cvd = control.series(Cv, z1)
-    return _robust_eval(axis, control.ss(Cvd), Cp, Ts, Fv)
+    return LoopRobustness(**_robust_eval(axis, control.ss(Cvd), Cp, Ts, Fv))
 
 
 # ---------------------------------------------------------------------------
@@ -972,7 +971,7 @@ def simulate_cascade(
     t: np.ndarray,
     params: Mapping[str, np.ndarray],
     reference: np.ndarray,
-) -> dict[str, np.ndarray]:
+) -> CascadeSimulation:
     """Run the discrete cascade (:class:`CascadeRunner`) against a time-varying two-mass plant.
 
     The runner is called once per sample ``t[k]`` (spacing = the table's sample
@@ -985,11 +984,11 @@ def simulate_cascade(
 
     Returns
     -------
-    dict of ndarray
+    CascadeSimulation
         ``t``, ``reference``, ``motor_position``, ``link_position`` (``Kr theta_l``),
         ``motor_velocity``, ``link_velocity`` (``Kr omega_l``), ``twist`` (``Kr delta``),
         ``twist_velocity`` (``omega_m - Kr omega_l``), ``current``, ``saturated``, and the
-        scheduling parameters by name.
+        scheduling parameters by name (``parameters``).
     """
     Ts = schedule.sample_time
     n = t.size
@@ -1030,24 +1029,22 @@ def simulate_cascade(
         x = Ad @ x + Bd * u
     axis0 = plant.at({name: float(pvals[name][0]) for name in names})
     Kr = axis0.gear_ratio
-    out = {
-        "t": t,
-        "reference": np.asarray(reference, float),
-        "motor_position": rec[:, 3],
-        "link_position": rec[:, 3] - Kr * rec[:, 2],
-        "motor_velocity": rec[:, 0],
-        "link_velocity": Kr * rec[:, 1],
-        "twist": Kr * rec[:, 2],
-        "twist_velocity": rec[:, 0] - Kr * rec[:, 1],
-        "current": cur,
-        "saturated": sat,
-    }
-    for name in names:
-        out[name] = pvals[name]
-    return out
+    return CascadeSimulation(
+        t=t,
+        reference=np.asarray(reference, float),
+        motor_position=rec[:, 3],
+        link_position=rec[:, 3] - Kr * rec[:, 2],
+        motor_velocity=rec[:, 0],
+        link_velocity=Kr * rec[:, 1],
+        twist=Kr * rec[:, 2],
+        twist_velocity=rec[:, 0] - Kr * rec[:, 1],
+        current=cur,
+        saturated=sat,
+        parameters={name: pvals[name] for name in names},
+    )
 
 
-def moving_metrics(sim: Mapping[str, np.ndarray], period: float) -> dict[str, Any]:
+def moving_metrics(sim: CascadeSimulation, period: float) -> MovingMetrics:
     """Link tracking error, peak twist, and growth of the twist-velocity envelope.
 
     ``link_error_max`` includes the reference steps themselves;
@@ -1058,10 +1055,10 @@ def moving_metrics(sim: Mapping[str, np.ndarray], period: float) -> dict[str, An
     the reference periods (at least one) with that of the first quarter; a loop
     that loses stability while the parameter moves makes it grow without bound.
     """
-    t = sim["t"]
-    finite = bool(np.all(np.isfinite(sim["motor_position"])))
-    err = sim["link_position"] - sim["reference"]
-    tv = np.abs(sim["twist_velocity"])
+    t = sim.t
+    finite = bool(np.all(np.isfinite(sim.motor_position)))
+    err = sim.link_position - sim.reference
+    tv = np.abs(sim.twist_velocity)
     n_per = max(1, int(math.floor(t[-1] / period + 1e-9)))
     peaks = []
     for i in range(n_per):
@@ -1079,22 +1076,20 @@ def moving_metrics(sim: Mapping[str, np.ndarray], period: float) -> dict[str, An
     # settled error: the last 10 % of every half period (just before the reference changes again)
     half = 0.5 * period
     settled = np.mod(t, half) >= 0.9 * half
-    return {
-        "finite": finite,
-        "duration_s": float(t[-1]),
-        "periods": n_per,
-        "link_error_max": float(np.nanmax(np.abs(err))) if finite else math.inf,
-        "link_error_settled": float(np.nanmax(np.abs(err[settled])))
-        if finite and np.any(settled)
-        else math.inf,
-        "link_error_rms": float(np.sqrt(np.nanmean(err**2))) if finite else math.inf,
-        "twist_peak": float(np.nanmax(np.abs(sim["twist"]))) if finite else math.inf,
-        "twist_velocity_peak": float(np.nanmax(tv)) if finite else math.inf,
-        "period_twist_velocity_peaks": peaks,
-        "growth": growth,
-        "current_peak": float(np.nanmax(np.abs(sim["current"]))) if finite else math.inf,
-        "saturated_fraction": float(np.mean(sim["saturated"])),
-    }
+    return MovingMetrics(
+        finite=finite,
+        duration_s=float(t[-1]),
+        periods=n_per,
+        link_error_max=float(np.nanmax(np.abs(err))) if finite else math.inf,
+        link_error_settled=float(np.nanmax(np.abs(err[settled]))) if finite and np.any(settled) else math.inf,
+        link_error_rms=float(np.sqrt(np.nanmean(err**2))) if finite else math.inf,
+        twist_peak=float(np.nanmax(np.abs(sim.twist))) if finite else math.inf,
+        twist_velocity_peak=float(np.nanmax(tv)) if finite else math.inf,
+        period_twist_velocity_peaks=peaks,
+        growth=growth,
+        current_peak=float(np.nanmax(np.abs(sim.current))) if finite else math.inf,
+        saturated_fraction=float(np.mean(sim.saturated)),
+    )
 
 
 _ARM_CACHE: dict[str, Any] = {}
@@ -1174,7 +1169,7 @@ def moving_parameter(
     settings: MovingSettings,
     *,
     progress: bool = True,
-) -> dict[str, Any]:
+) -> MovingResult:
     """The moving-parameter simulations of check 4.
 
     Needs ``link_inertia`` among the scheduling parameters.  The arm's inertia
@@ -1189,35 +1184,35 @@ def moving_parameter(
 
     Returns
     -------
-    dict
-        ``{"skipped": reason}`` or ``{"mapping": ..., "cases": {name: {"metrics": ...,
-        "series": ...}}}``.
+    MovingResult
+        ``skipped`` (why not), or the ``mapping`` and the ``cases`` by name.
     """
     plan = moving_plan(schedule, settings)
-    if "skipped" in plan:
-        return plan
-    out = {"mapping": plan["mapping"], "cases": {}}
-    for case in _progress(plan["cases"], "moving parameter", progress):
-        out["cases"][case[0]] = moving_case(schedule, plant, settings, case)
-    return out
+    if plan.skipped:
+        return MovingResult(skipped=plan.skipped)
+    cases = {
+        case[0]: moving_case(schedule, plant, settings, case)
+        for case in _progress(plan.cases, "moving parameter", progress)
+    }
+    return MovingResult(plan.mapping, cases)
 
 
-def moving_plan(schedule: Schedule, settings: MovingSettings) -> dict[str, Any]:
+def moving_plan(schedule: Schedule, settings: MovingSettings) -> MovingPlan:
     """The cases of :func:`moving_parameter` without running them.
 
     Returns
     -------
-    dict
-        ``{"skipped": reason}``, or ``{"mapping": ..., "cases": [(name, t, params), ...]}``
+    MovingPlan
+        ``skipped`` (why not), or the ``mapping`` and the ``cases`` ``[(name, t, params), ...]``
         with the time grid and the scheduling parameters along it per case.
     """
     names = schedule.parameter_names
     if "link_inertia" not in names:
-        return {"skipped": "link_inertia is not a scheduling parameter of this table"}
+        return MovingPlan(skipped="link_inertia is not a scheduling parameter of this table")
     Ts = schedule.sample_time
     lo, hi = float(schedule.axes["link_inertia"][0]), float(schedule.axes["link_inertia"][-1])
     if not hi > lo:
-        return {"skipped": "the link-inertia axis has a single value"}
+        return MovingPlan(skipped="the link-inertia axis has a single value")
     if settings.trajectory:
         arm = trajectory_data(settings.trajectory, settings.trajectory_duration, Ts)
     else:
@@ -1231,22 +1226,22 @@ def moving_plan(schedule: Schedule, settings: MovingSettings) -> dict[str, Any]:
     ts = Ts * np.arange(int(round(settings.sweep_duration / Ts)) + 1)
     cases["sweep"] = (ts, triangle(ts, lo, hi, rate))
     cases["fast"] = (ts, triangle(ts, lo, hi, rate * settings.fast_factor))
-    mapping = {
-        "arm": arm["arm"],
-        "arm_path": arm["arm_path"],
-        "arm_inertia_range": [arm["min"], arm["max"]],
-        "arm_rate_bound": arm["rate"],
-        "table_inertia_range": [lo, hi],
-        "scale": scale,
-        "rate_bound": rate,
-        "fast_rate": rate * settings.fast_factor,
-        "other_parameters": {n: v for n, v in mids.items() if n != "link_inertia"},
-    }
+    mapping = MovingMapping(
+        arm=arm["arm"],
+        arm_path=arm["arm_path"],
+        arm_inertia_range=(arm["min"], arm["max"]),
+        arm_rate_bound=arm["rate"],
+        table_inertia_range=(lo, hi),
+        scale=scale,
+        rate_bound=rate,
+        fast_rate=rate * settings.fast_factor,
+        other_parameters={n: v for n, v in mids.items() if n != "link_inertia"},
+    )
     plan = []
     for name, (tt, jl) in cases.items():
         params = {n: (jl if n == "link_inertia" else np.full(tt.size, mids[n])) for n in names}
         plan.append((name, tt, params))
-    return {"mapping": mapping, "cases": plan}
+    return MovingPlan(mapping, plan)
 
 
 def moving_case(
@@ -1254,19 +1249,19 @@ def moving_case(
     plant: PlantModel,
     settings: MovingSettings,
     case: tuple[str, np.ndarray, Mapping[str, np.ndarray]],
-) -> dict[str, Any]:
-    """One case ``(name, t, params)`` of :func:`moving_plan`: ``{"metrics": ..., "series": ...}``
-    (``{"error": ..., "metrics": ...}`` when the path needs a failed grid point)."""
+) -> MovingCase:
+    """One case ``(name, t, params)`` of :func:`moving_plan`: its metrics and series (only
+    ``error`` and ``finite = False`` when the path needs a failed grid point)."""
     _, tt, params = case
     ref = reference_pattern(tt, settings.period, settings.amplitude, settings.ramp_time)
     try:
         sim = simulate_cascade(schedule, plant, tt, params, ref)
     except LpvHinfError as exc:  # e.g. the path needs a failed grid point
-        return {"error": str(exc), "metrics": {"finite": False, "growth": math.inf}}
-    return {"metrics": moving_metrics(sim, settings.period), "series": sim}
+        return MovingCase(MovingMetrics(finite=False, growth=math.inf), error=str(exc))
+    return MovingCase(moving_metrics(sim, settings.period), sim)
 
 
-def moving_checks(moving: Mapping[str, Any], th: Thresholds, settings: MovingSettings) -> list[Check]:
+def moving_checks(moving: MovingResult, th: Thresholds, settings: MovingSettings) -> list[Check]:
     """Checks of the moving-parameter simulations.
 
     Per case: ``growth`` (the twist-velocity envelope of the last quarter of the
@@ -1277,19 +1272,17 @@ def moving_checks(moving: Mapping[str, Any], th: Thresholds, settings: MovingSet
     arm's rate bound) is informational.
     """
     out: list[Check] = []
-    for name, case in moving.get("cases", {}).items():
-        mm = case["metrics"]
+    for name, case in moving.cases.items():
+        mm = case.metrics
         info = name == "fast"
-        note = case.get("error", "") or (
-            f"settled link error {_fmt(mm.get('link_error_settled'))} rad, "
-            f"twist peak {_fmt(mm.get('twist_peak'))} rad"
+        note = case.error or (
+            f"settled link error {_fmt(mm.link_error_settled)} rad, twist peak {_fmt(mm.twist_peak)} rad"
         )
         if info:
             note += f" (fast sweep at {settings.fast_factor:g} x the rate bound: informational)"
-        finite = bool(mm.get("finite"))
         # a simulation that diverged has unbounded growth and error: they fail by the verdict rule
-        g = float(mm.get("growth", math.inf)) if finite else math.inf
-        e = float(mm.get("link_error_settled", math.inf)) / settings.amplitude if finite else math.inf
+        g = float(mm.growth) if mm.finite else math.inf
+        e = float(mm.link_error_settled) / settings.amplitude if mm.finite else math.inf
         out.append(
             Check(
                 stage="moving",
@@ -1368,7 +1361,7 @@ def baseline_at(
 def robust_baseline_at(
     axis: AxisParameters,
     Ts: float,
-    hinf_velocity: Mapping[str, Any],
+    hinf_velocity: LoopMetrics,
     *,
     cache: dict[str, Any] | None = None,
 ) -> tuple[dict[str, float], control.StateSpace]:
@@ -1376,17 +1369,23 @@ def robust_baseline_at(
 
     The PI with the lowest load IAE whose ``zeta_min``, disk margin and noise
     gain are no worse than those of the schedule's continuous velocity loop at
-    this point (``hinf_velocity``, a metrics record), tuned by
-    :func:`lpv_hinf.analysis.baseline.tune_robust_pi`; memoized in ``cache``.
+    this point (``hinf_velocity``: its metrics, or anything with those three
+    attributes), tuned by :func:`lpv_hinf.analysis.baseline.tune_robust_pi`;
+    memoized in ``cache``.
+
+    Raises
+    ------
+    LpvHinfError
+        When one of the three bounds is not defined (NaN).
     """
     from ..synthesis.simplify import crossover_frequency
     from .baseline import pi_controller, tune_robust_pi
 
-    bounds = (
-        max(0.0, float(hinf_velocity["zeta_min"])),
-        float(hinf_velocity["disk_margin"]),
-        float(hinf_velocity["noise_gain"]),
-    )
+    raw = {k: float(getattr(hinf_velocity, k)) for k in ("zeta_min", "disk_margin", "noise_gain")}
+    undefined = [k for k, v in raw.items() if math.isnan(v)]
+    if undefined:
+        raise LpvHinfError(f"robust PI: the H-infinity loop's {undefined[0]} is not defined")
+    bounds = (max(0.0, raw["zeta_min"]), raw["disk_margin"], raw["noise_gain"])
     doc = json.dumps({"axis": axis.as_dict(), "bounds": bounds, "Ts": Ts}, sort_keys=True)
     key = "robust:" + hashlib.sha256(doc.encode()).hexdigest()[:24]
     if cache is not None and key in cache:
@@ -1427,39 +1426,48 @@ COMPARED_ROBUST = (
 )
 
 
-def _metric(rec: Mapping[str, Any], loop: str, name: str) -> float:
-    v = rec[loop].get(name)
-    if v is None:
-        return math.inf if name in ("link_settling_far", "load_iae", "load_recovery_time") else math.nan
-    if isinstance(v, str):
-        return math.inf if v == "inf" else -math.inf
-    return float(v)
+#: Metrics for which "not defined" (a link that has not settled, a load response that did
+#: not recover) means unbounded in the comparison.
+_UNBOUNDED_WHEN_UNDEFINED = ("link_settling_far", "load_iae", "load_recovery_time")
+
+
+def _metric(m: PointMetrics, loop: str, name: str) -> float:
+    v = m.value(loop, name)
+    return math.inf if math.isnan(v) and name in _UNBOUNDED_WHEN_UNDEFINED else v
+
+
+def _reference_pi(rec: GridRecord) -> BaselineRecord | None:
+    """The reference-tuned PI yardstick of a grid record (the default of :func:`compare_baseline`)."""
+    return rec.baseline
+
+
+def _robust_pi(rec: GridRecord) -> BaselineRecord | None:
+    """The robust-PI yardstick of a grid record."""
+    return rec.robust_baseline
 
 
 def compare_baseline(
-    grid: list[dict[str, Any]], *, key: str = "baseline", compared: tuple = COMPARED
-) -> dict[str, Any]:
-    """Point by point: where the H-infinity schedule beats a PI yardstick (``rec[key]``) and where not."""
-    out: dict[str, Any] = {}
+    grid: list[GridRecord],
+    *,
+    yardstick: Callable[[GridRecord], BaselineRecord | None] = _reference_pi,
+    compared: tuple = COMPARED,
+) -> dict[str, Comparison]:
+    """Point by point: where the H-infinity schedule beats a PI yardstick (``yardstick(record)``) and
+    where not; by metric label."""
+    out: dict[str, Comparison] = {}
     for label, loop, name, better in compared:
         wins, losses = [], []
         for rec in grid:
-            if not rec.get("metrics") or not rec.get(key, {}).get("metrics"):
+            pi = yardstick(rec)
+            if rec.metrics is None or pi is None or pi.metrics is None:
                 continue
-            h = _metric(rec["metrics"], loop, name)
-            b = _metric(rec[key]["metrics"], loop, name)
+            h = _metric(rec.metrics, loop, name)
+            b = _metric(pi.metrics, loop, name)
             if not (math.isfinite(h) or math.isfinite(b)):
                 continue
             hw = h < b if better == "lower" else h > b
-            (wins if hw else losses).append(
-                {
-                    "index": rec["point"]["index"],
-                    "params": rec["point"]["params"],
-                    "hinf": _num(h),
-                    "pi": _num(b),
-                }
-            )
-        out[label] = {"loop": loop, "field": name, "better": better, "hinf_better": wins, "pi_better": losses}
+            (wins if hw else losses).append(ComparedPoint(rec.point.index, dict(rec.point.params), h, b))
+        out[label] = Comparison(loop, name, better, wins, losses)
     return out
 
 
@@ -1480,23 +1488,25 @@ class VerifyResult:
     config : VerifyConfig
     refine : int
     quick : bool
-    grid : list of dict
+    grid : list of GridRecord
         One record per grid point: ``point``, ``status``, ``metrics`` (both loops),
-        ``gamma``, ``box``, ``delay``, ``baseline``.
-    mesh : list of dict
+        ``gamma``, ``box``, ``delay``, ``baseline``, ``robust_baseline``.
+    mesh : list of MeshRecord
         One record per mesh point: ``point``, ``metrics`` or ``error``.
-    moving : dict
-        Check 4 (see :func:`moving_parameter`); ``{"skipped": ...}`` when not run.
-    comparison : dict
-        :func:`compare_baseline`.
+    moving : MovingResult or None
+        Check 4 (see :func:`moving_parameter`); ``skipped`` says why when not run.
+    comparison, comparison_robust : dict of str to Comparison
+        :func:`compare_baseline` with the reference-tuned and the robust PI, by metric label.
     checks : list of Check
         Every evaluated check (H-infinity and, informational, PI baseline).
     notes : list of str
         Checks that could not be run and why.
-    worst : dict
-        The point with the smallest relative slack over the loop checks.
+    worst : Check or None
+        The loop check with the smallest relative slack (its point is the worst point).
     elapsed : dict of str to float
         Seconds per stage.
+
+    :meth:`to_json` is the verify.json document (docs/verification.md).
     """
 
     table_path: str
@@ -1504,14 +1514,14 @@ class VerifyResult:
     config: VerifyConfig
     refine: int
     quick: bool
-    grid: list[dict[str, Any]] = field(default_factory=list)
-    mesh: list[dict[str, Any]] = field(default_factory=list)
-    moving: dict[str, Any] = field(default_factory=dict)
-    comparison: dict[str, Any] = field(default_factory=dict)
-    comparison_robust: dict[str, Any] = field(default_factory=dict)
+    grid: list[GridRecord] = field(default_factory=list)
+    mesh: list[MeshRecord] = field(default_factory=list)
+    moving: MovingResult | None = None
+    comparison: dict[str, Comparison] = field(default_factory=dict)
+    comparison_robust: dict[str, Comparison] = field(default_factory=dict)
     checks: list[Check] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
-    worst: dict[str, Any] = field(default_factory=dict)
+    worst: Check | None = None
     elapsed: dict[str, float] = field(default_factory=dict)
 
     @property
@@ -1523,7 +1533,12 @@ class VerifyResult:
     def passed(self) -> bool:
         return not self.failed
 
-    def check_summary(self) -> list[dict[str, Any]]:
+    @property
+    def moving_cases(self) -> dict[str, MovingCase]:
+        """The moving-parameter simulations that ran, by case name (empty when skipped)."""
+        return {} if self.moving is None else self.moving.cases
+
+    def check_summary(self) -> list[CheckSummary]:
         """Per check name: how many points, how many failed, the worst value and where."""
         groups: dict[str, list[Check]] = {}
         for c in self.checks:
@@ -1531,28 +1546,14 @@ class VerifyResult:
         out = []
         for name, cs in groups.items():
             w = min(cs, key=lambda c: (c.slack, -c.value if c.relation == "stable" else 0.0))
+            failed = sum(not c.passed for c in cs)
             out.append(
-                {
-                    "name": name,
-                    "evaluated": len(cs),
-                    "failed": sum(not c.passed for c in cs),
-                    "informational": cs[0].informational,
-                    "relation": cs[0].relation,
-                    "limit": _num(cs[0].limit),
-                    "worst_value": _num(w.value),
-                    "worst_at": None if w.point is None else w.point.as_dict(),
-                    "worst_label": w.where(),
-                }
+                CheckSummary(name, len(cs), failed, cs[0].informational, cs[0].relation, cs[0].limit, w)
             )
         return out
 
     def to_json(self) -> dict[str, Any]:
         """Every number, JSON-ready (time series are left out; see the report's ``moving.npz``)."""
-        moving = {k: v for k, v in self.moving.items() if k != "cases"}
-        if "cases" in self.moving:
-            moving["cases"] = {
-                k: {kk: vv for kk, vv in v.items() if kk != "series"} for k, v in self.moving["cases"].items()
-            }
         t = self.table
         return _jsonable(
             {
@@ -1566,16 +1567,16 @@ class VerifyResult:
                     "axes": {n: np.asarray(t.axes[n]).tolist() for n in t.parameter_names},
                     "created_by": t.provenance.get("created_by", ""),
                 },
-                "checks": self.check_summary(),
+                "checks": [s.as_dict() for s in self.check_summary()],
                 "failed": [c.as_dict() for c in self.failed],
                 "baseline_failed": [c.as_dict() for c in self.checks if c.informational and not c.passed],
                 "notes": self.notes,
-                "worst": self.worst,
-                "grid": self.grid,
-                "mesh": self.mesh,
-                "moving": moving,
-                "comparison": self.comparison,
-                "comparison_robust_pi": self.comparison_robust,
+                "worst": worst_record(self.worst),
+                "grid": [r.as_dict() for r in self.grid],
+                "mesh": [r.as_dict() for r in self.mesh],
+                "moving": {} if self.moving is None else self.moving.as_dict(),
+                "comparison": {k: c.as_dict() for k, c in self.comparison.items()},
+                "comparison_robust_pi": {k: c.as_dict() for k, c in self.comparison_robust.items()},
                 "elapsed_s": self.elapsed,
             }
         )
@@ -1590,7 +1591,8 @@ def _progress(items: list[Any], desc: str, enabled: bool) -> Iterator[Any]:
     yield from tqdm(items, desc=desc, unit="case" if desc == "moving parameter" else "pt", file=sys.stderr)
 
 
-def _worst_point(checks: Iterable[Check]) -> dict[str, Any]:
+def _worst_point(checks: Iterable[Check]) -> Check | None:
+    """The loop check (grid or mesh point, one loop, not the gamma re-check) with the least slack."""
     loop_checks_ = [
         c
         for c in checks
@@ -1602,16 +1604,8 @@ def _worst_point(checks: Iterable[Check]) -> dict[str, Any]:
         and c.metric != "gamma_ratio"
     ]
     if not loop_checks_:
-        return {}
-    w = min(loop_checks_, key=lambda c: c.slack)
-    return {
-        "check": w.name,
-        "slack": _num(w.slack),
-        "point": w.point.as_dict(),
-        "label": w.point.label(),
-        "value": _num(w.value),
-        "limit": _num(w.limit),
-    }
+        return None
+    return min(loop_checks_, key=lambda c: c.slack)
 
 
 # ---------------------------------------------------------------------------
@@ -1703,17 +1697,17 @@ def _units(
     return map_in_order(run, items, executor=executor, desc=desc, progress=progress, unit=unit)
 
 
-def _grid_unit(ctx: _Context, pt: Point) -> tuple[dict[str, Any], list[Check]]:
+def _grid_unit(ctx: _Context, pt: Point) -> tuple[GridRecord, list[Check]]:
     """Every check at one grid point: discrete and continuous loops, gamma, delay."""
     table, th, Ts = ctx.table, ctx.th, ctx.Ts
     idx = pt.index
     axis = ctx.plant.at_index(idx)
     far = f_ar_hz(axis)
     checks: list[Check] = []
-    rec: dict[str, Any] = {"point": pt.as_dict(), "f_ar_hz": far, "status": int(ctx.status[idx])}
-    if ctx.status[idx] != 0:
+    rec = GridRecord(pt, far, int(ctx.status[idx]))
+    if not rec.designed:
         reason = str(table.status_reason[idx])
-        rec["status_reason"] = reason
+        rec.status_reason = reason
         # value 1 (failed) against limit 0: a point the schedule job could not design fails
         checks.append(
             Check(
@@ -1729,7 +1723,7 @@ def _grid_unit(ctx: _Context, pt: Point) -> tuple[dict[str, Any], list[Check]]:
         return rec, checks
     Cv, Cp = _controllers(ctx.schedule, pt.params)
     Fv, Fp = _prefilters(ctx.schedule, pt.params)
-    rec["metrics"], cs = _evaluate_point(
+    rec.metrics, cs = _evaluate_point(
         "grid", pt, axis, Cv, Cp, Ts, far, th, th.link_settling_grid, prefilters=(Fv, Fp)
     )
     checks += cs
@@ -1750,7 +1744,8 @@ def _grid_unit(ctx: _Context, pt: Point) -> tuple[dict[str, Any], list[Check]]:
                 )
             )
         else:
-            rec["continuous_metrics"], cs = _evaluate_point(
+            rec.continuous_checked = True
+            rec.continuous_metrics, cs = _evaluate_point(
                 "continuous",
                 pt,
                 axis,
@@ -1783,14 +1778,12 @@ def _grid_unit(ctx: _Context, pt: Point) -> tuple[dict[str, Any], list[Check]]:
             checked = dict(g)
             for lp in _LOOPS:  # a loop without the data: NaN numbers and the reason
                 if lp not in g:
-                    nan = math.nan
-                    g[lp] = {"gamma": nan, "gamma_opt": nan, "norm": nan, "ratio": nan}
-                    g[lp]["not_available"] = ctx.why_not[lp]
-            rec["gamma"] = g
+                    g[lp] = GammaRecheck.missing(ctx.why_not[lp])
+            rec.gamma = g
             for lp, gl in checked.items():
-                r = gl["ratio"]
-                note = f"||T_wz|| = {_fmt(gl['norm'])}, gamma = {_fmt(gl['gamma'])}"
-                if not math.isfinite(gl["norm"]):
+                r = gl.ratio
+                note = f"||T_wz|| = {_fmt(gl.norm)}, gamma = {_fmt(gl.gamma)}"
+                if not math.isfinite(gl.norm):
                     note += " (closed loop of the stored plant and controller unstable)"
                 checks.append(
                     Check(
@@ -1805,15 +1798,15 @@ def _grid_unit(ctx: _Context, pt: Point) -> tuple[dict[str, Any], list[Check]]:
                     )
                 )
     d = delay_check(axis, Cv, Cp, Ts, Fv)
-    rec["delay"] = d
+    rec.delay = d
     for lp in _LOOPS:
-        rho = d[f"{lp}_radius"]
+        rho = d.radius(lp)
         stable = Check(
             stage="delay", loop=lp, metric="stable", point=pt, value=rho, limit=1.0, relation="stable"
         )
         checks.append(stable)
         if stable.passed:
-            dm = d[f"{lp}_disk_margin"]
+            dm = d.disk_margin(lp)
             checks.append(
                 Check(
                     stage="delay",
@@ -1828,31 +1821,28 @@ def _grid_unit(ctx: _Context, pt: Point) -> tuple[dict[str, Any], list[Check]]:
     return rec, checks
 
 
-def _mesh_unit(ctx: _Context, pt: Point) -> tuple[dict[str, Any], list[Check]]:
+def _mesh_unit(ctx: _Context, pt: Point) -> tuple[MeshRecord, list[Check]]:
     """The loop checks at one mesh point (interpolated controllers, the plant at the point)."""
-    rec: dict[str, Any] = {"point": pt.as_dict()}
     axis = ctx.plant.at(pt.params)
     far = f_ar_hz(axis)
-    rec["f_ar_hz"] = far
     try:
         Cv, Cp = _controllers(ctx.schedule, pt.params)
         pf = _prefilters(ctx.schedule, pt.params)
     except LpvHinfError as exc:  # the cell needs a failed grid point
-        rec["error"] = str(exc)
-        return rec, []
+        return MeshRecord(pt, far, error=str(exc)), []
     th = ctx.th
-    rec["metrics"], checks = _evaluate_point(
+    metrics, checks = _evaluate_point(
         "mesh", pt, axis, Cv, Cp, ctx.Ts, far, th, th.link_settling_mesh, prefilters=pf
     )
-    return rec, checks
+    return MeshRecord(pt, far, metrics), checks
 
 
-def _box_unit(ctx: _Context, pt: Point) -> tuple[dict[str, Any], list[Check]]:
+def _box_unit(ctx: _Context, pt: Point) -> tuple[BoxResult, list[Check]]:
     """The uncertainty-box search around one grid point and its checks."""
     Cv, Cp = _controllers(ctx.schedule, pt.params)
     Fv = _prefilters(ctx.schedule, pt.params)[0]
     b = box_search(ctx.plant.at_index(pt.index), Cv, Cp, ctx.Ts, ctx.cfg.box, Fv)
-    rho = max(b["velocity_radius"], b["position_radius"])
+    rho = b.radius
     note = _box_note(b)
     checks = [
         Check(stage="box", metric="stable", point=pt, value=rho, limit=1.0, relation="stable", note=note)
@@ -1863,7 +1853,7 @@ def _box_unit(ctx: _Context, pt: Point) -> tuple[dict[str, Any], list[Check]]:
                 stage="box",
                 metric="disk_margin",
                 point=pt,
-                value=b["worst_score"],
+                value=b.worst_score,
                 limit=ctx.th.box_disk_margin,
                 relation=">=",
                 note=note,
@@ -1872,18 +1862,18 @@ def _box_unit(ctx: _Context, pt: Point) -> tuple[dict[str, Any], list[Check]]:
     return b, checks
 
 
-def _moving_unit(ctx: _Context, case: tuple[str, np.ndarray, Mapping[str, np.ndarray]]) -> dict[str, Any]:
+def _moving_unit(ctx: _Context, case: tuple[str, np.ndarray, Mapping[str, np.ndarray]]) -> MovingCase:
     return moving_case(ctx.schedule, ctx.plant, ctx.cfg.moving, case)
 
 
 def _baseline_unit(
-    ctx: _Context, item: tuple[Point, float, dict[str, Any] | None, dict[str, Any]]
-) -> tuple[dict[str, Any], dict[str, Any] | None, list[Check], dict[str, Any]]:
+    ctx: _Context, item: tuple[Point, float, PointMetrics | None, dict[str, Any]]
+) -> tuple[BaselineRecord, BaselineRecord | None, list[Check], dict[str, Any]]:
     """Both PI yardsticks at one grid point: ``(baseline, robust_baseline, checks, cache entries)``.
 
-    ``item``: the point, its anti-resonance [Hz], the metrics record of the
-    schedule's continuous loops there (None when the table has none) and the
-    cached gains (read; the tuned ones are returned as new cache entries).
+    ``item``: the point, its anti-resonance [Hz], the metrics of the schedule's
+    continuous loops there (None when the table has none) and the cached gains
+    (read; the tuned ones are returned as new cache entries).
     """
     pt, far, cont, cache_in = item
     cache = dict(cache_in)
@@ -1892,29 +1882,24 @@ def _baseline_unit(
     try:
         gains, Cv, Cp = baseline_at(axis, Ts, ctx.specs, cache=cache)
     except LpvHinfError as exc:
-        return {"error": str(exc)}, None, [], _new_entries(cache, cache_in)
+        return BaselineRecord(error=str(exc)), None, [], _new_entries(cache, cache_in)
     mrec, checks = _evaluate_point(
         "baseline", pt, axis, Cv, Cp, Ts, far, th, th.link_settling_grid, informational=True
     )
-    base = {"gains": gains, "metrics": mrec}
+    base = BaselineRecord(gains, mrec)
     # the robust PI at the schedule's own damping, disk margin and noise gain (of the
     # continuous loop, the domain the PI search works in)
     if not cont:
-        return (
-            base,
-            {"error": "needs the continuous controllers in the table"},
-            checks,
-            _new_entries(cache, cache_in),
-        )
+        robust = BaselineRecord(error="needs the continuous controllers in the table")
+        return base, robust, checks, _new_entries(cache, cache_in)
     try:
-        hv = cont["velocity"]
-        rgains, Crv = robust_baseline_at(axis, Ts, hv, cache=cache)
+        rgains, Crv = robust_baseline_at(axis, Ts, cont.velocity, cache=cache)
         rrec, _ = _evaluate_point(
             "robust_pi", pt, axis, Crv, Cp, Ts, far, th, th.link_settling_grid, informational=True
         )
-        robust = {"gains": rgains, "metrics": rrec}
+        robust = BaselineRecord(rgains, rrec)
     except (LpvHinfError, KeyError, TypeError, ArithmeticError) as exc:
-        robust = {"error": str(exc)}
+        robust = BaselineRecord(error=str(exc))
     return base, robust, checks, _new_entries(cache, cache_in)
 
 
@@ -1998,7 +1983,7 @@ def verify_table(
     for rec, checks in _units(_grid_unit, job, grid_points, "grid points", progress, executor):
         res.grid.append(rec)
         res.checks += checks
-    with_controller = [p for p, r in zip(grid_points, res.grid) if r["status"] == 0]
+    with_controller = [r.point for r in res.grid if r.designed]
     res.elapsed["grid"] = time.perf_counter() - t0
 
     # 2. between grid points -----------------------------------------------
@@ -2006,7 +1991,7 @@ def verify_table(
     for rec, checks in _units(_mesh_unit, job, mesh_points(table, refine), "mesh points", progress, executor):
         res.mesh.append(rec)
         res.checks += checks
-    skipped = sum("error" in r for r in res.mesh)
+    skipped = sum(bool(r.error) for r in res.mesh)
     if skipped:
         res.notes.append(f"{skipped} mesh point(s) not checked: their cell needs a failed grid point")
     if refine <= 1:
@@ -2015,41 +2000,41 @@ def verify_table(
 
     # 3. uncertainty box (the moving-parameter cases go to the workers first: the longest work) ---
     t2 = time.perf_counter()
-    plan: dict[str, Any] = {}
+    plan = MovingPlan()
     moving_futures: list[Any] = []
     if quick:
         res.notes.append("--quick: uncertainty-box search and moving-parameter simulation skipped")
     else:
         if with_controller:
             plan = moving_plan(schedule, cfg.moving)
-            if executor is not None and "cases" in plan:
-                moving_futures = [executor.submit(_run_chunk, _moving_unit, job, [c]) for c in plan["cases"]]
-        by_index = {tuple(r["point"]["index"]): r for r in res.grid}
+            if executor is not None and plan.cases:
+                moving_futures = [executor.submit(_run_chunk, _moving_unit, job, [c]) for c in plan.cases]
+        by_index = {r.point.index: r for r in res.grid}
         for pt, (b, checks) in zip(
             with_controller,
             _units(_box_unit, job, with_controller, "uncertainty box", progress, executor),
         ):
-            by_index[pt.index]["box"] = b
+            by_index[pt.index].box = b
             res.checks += checks
     res.elapsed["box"] = time.perf_counter() - t2
 
     # 4. moving parameter ---------------------------------------------------
     t3 = time.perf_counter()
     if quick:
-        res.moving = {"skipped": "--quick"}
+        res.moving = MovingResult(skipped="--quick")
     elif not with_controller:
-        res.moving = {"skipped": "no grid point with a controller"}
-    elif "skipped" in plan:
-        res.moving = dict(plan)
-        res.notes.append(f"moving-parameter simulation not run: {plan['skipped']}")
+        res.moving = MovingResult(skipped="no grid point with a controller")
+    elif plan.skipped:
+        res.moving = MovingResult(skipped=plan.skipped)
+        res.notes.append(f"moving-parameter simulation not run: {plan.skipped}")
     else:
         if moving_futures:
             from .parallel import collect
 
             cases = collect(moving_futures, desc="moving parameter", progress=progress, unit="case")
         else:
-            cases = _units(_moving_unit, job, plan["cases"], "moving parameter", progress, unit="case")
-        res.moving = {"mapping": plan["mapping"], "cases": {c[0]: r for c, r in zip(plan["cases"], cases)}}
+            cases = _units(_moving_unit, job, plan.cases, "moving parameter", progress, unit="case")
+        res.moving = MovingResult(plan.mapping, {c[0]: r for c, r in zip(plan.cases, cases)})
         res.checks += moving_checks(res.moving, cfg.thresholds, cfg.moving)
     res.elapsed["moving"] = time.perf_counter() - t3
 
@@ -2058,23 +2043,15 @@ def verify_table(
     if cfg.baseline:
         if ctx.specs_error:
             res.notes.append(f"PI baseline tuned with specs derived per point: {ctx.specs_error}")
-        recs = [r for r in res.grid if r.get("metrics")]
+        recs = [r for r in res.grid if r.metrics is not None]
         cache_in = dict(baseline_cache) if baseline_cache is not None else {}
-        items = [
-            (
-                Point("grid", tuple(r["point"]["index"]), r["point"]["params"]),
-                r["f_ar_hz"],
-                r.get("continuous_metrics"),
-                cache_in,
-            )
-            for r in recs
-        ]
+        items = [(r.point, r.f_ar_hz, r.continuous_metrics, cache_in) for r in recs]
         for rec, (base, robust, checks, entries) in zip(
             recs, _units(_baseline_unit, job, items, "PI baseline", progress, executor)
         ):
-            rec["baseline"] = base
+            rec.baseline = base
             if robust is not None:
-                rec["robust_baseline"] = robust
+                rec.robust_baseline = robust
             res.checks += checks
             if baseline_cache is not None:
                 baseline_cache.update(entries)
@@ -2082,7 +2059,7 @@ def verify_table(
                 if not k.startswith("robust:"):
                     _BASELINE_MEMO[k] = tuple(v)
         res.comparison = compare_baseline(res.grid)
-        res.comparison_robust = compare_baseline(res.grid, key="robust_baseline", compared=COMPARED_ROBUST)
+        res.comparison_robust = compare_baseline(res.grid, yardstick=_robust_pi, compared=COMPARED_ROBUST)
     else:
         res.notes.append("PI baseline not run (baseline.enabled = false)")
     res.elapsed["baseline"] = time.perf_counter() - t4
@@ -2106,7 +2083,7 @@ def _evaluate_point(
     informational: bool = False,
     nyquist: float | None = None,
     prefilters: tuple[control.LTI | None, control.LTI | None] = (None, None),
-) -> tuple[dict[str, Any] | None, list[Check]]:
+) -> tuple[PointMetrics | None, list[Check]]:
     """Metrics record and loop checks at one point (a failed ``metrics`` check if they cannot be computed).
 
     ``Ts=None``: the continuous loops (continuous controllers, continuous plant).
@@ -2149,25 +2126,41 @@ def _evaluate_point(
     return metrics_record(m, far), checks
 
 
-def _box_note(b: Mapping[str, Any]) -> str:
-    w = ", ".join(f"{k} {v['relative']:+.0%}" for k, v in b["worst"].items())
-    return f"worst in {b['worst_loop']} loop at {w or 'nominal'} ({b['evaluations']} evaluations)"
+def _box_note(b: BoxResult) -> str:
+    w = ", ".join(f"{k} {v.relative:+.0%}" for k, v in b.worst.items())
+    return f"worst in {b.worst_loop} loop at {w or 'nominal'} ({b.evaluations} evaluations)"
 
 
-def loops_at(result: VerifyResult, point: Mapping[str, Any]) -> dict[str, Any]:
+class PointLoops(NamedTuple):
+    """The discrete closed loops at a checked point (:func:`loops_at`)."""
+
+    axis: AxisParameters
+    velocity: ClosedLoop
+    position: ClosedLoop
+    controllers: tuple[control.StateSpace, control.StateSpace]
+    prefilters: tuple[control.StateSpace | None, control.StateSpace | None]
+
+    def loop(self, loop: str) -> ClosedLoop:
+        """The closed loop ``"velocity"`` or ``"position"``."""
+        if loop not in _LOOPS:
+            raise ValueError(f"unknown loop {loop!r} (known: velocity, position)")
+        return self.velocity if loop == "velocity" else self.position
+
+
+def loops_at(result: VerifyResult, point: Point) -> PointLoops:
     """The discrete closed loops at a checked point, rebuilt from the table (for figures)."""
     table = result.table
     schedule = Schedule.from_table(table, validate=False)
     plant = PlantModel(table)
-    params = dict(point["params"])
-    axis = plant.at_index(tuple(point["index"])) if point["kind"] == "grid" else plant.at(params)
+    params = dict(point.params)
+    axis = plant.at_index(tuple(point.index)) if point.kind == "grid" else plant.at(params)
     Cv, Cp = _controllers(schedule, params)
     Fv, Fp = _prefilters(schedule, params)
     Ts = table.sample_time
-    return {
-        "axis": axis,
-        "velocity": velocity_loop(axis, Cv, Ts=Ts, prefilter=Fv),
-        "position": position_loop(axis, Cv, Cp, Ts=Ts, prefilter=Fp, velocity_prefilter=Fv),
-        "controllers": (Cv, Cp),
-        "prefilters": (Fv, Fp),
-    }
+    return PointLoops(
+        axis,
+        velocity_loop(axis, Cv, Ts=Ts, prefilter=Fv),
+        position_loop(axis, Cv, Cp, Ts=Ts, prefilter=Fp, velocity_prefilter=Fv),
+        (Cv, Cp),
+        (Fv, Fp),
+    )
