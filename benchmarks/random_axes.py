@@ -44,7 +44,7 @@ from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
 from lpv_hinf import __version__  # noqa: E402
-from lpv_hinf.analysis.goals import goal_checks, goals_met, metrics_from_dict, pi_goal_checks  # noqa: E402
+from lpv_hinf.analysis.goals import goal_checks, goals_met, pi_goal_checks  # noqa: E402
 from lpv_hinf.analysis.targets import Check  # noqa: E402
 from lpv_hinf.errors import LpvHinfError  # noqa: E402
 from lpv_hinf.model.random_axis import axis_figures, random_axes  # noqa: E402
@@ -61,10 +61,6 @@ PI_VELOCITY_GOALS = (
     "velocity/link_overshoot",
     "velocity/motor_overshoot",
 )
-
-
-def _metrics(block: dict[str, Any]) -> dict[str, Any]:
-    return {case: metrics_from_dict(m) for case, m in block.items()}
 
 
 def _goal(c: Check) -> str:
@@ -130,9 +126,9 @@ def run_axis(i: int, axis: Any, options: DesignOptions) -> dict[str, Any]:
     rec["elapsed_s"] = time.perf_counter() - t0
     rec["status"] = "designed"
     f_ar = fig["f_ar"]
-    base = d.baseline or {}
-    ref_v = _metrics(base["velocity"]["metrics"]) if base else {}
-    rob_v = _metrics(d.robust_baseline["velocity"]["metrics"]) if d.robust_baseline else None
+    base = d.baseline
+    ref_v = base.velocity.metrics if base is not None else {}
+    rob_v = d.robust_baseline.velocity.metrics if d.robust_baseline is not None else None
     checks = goal_checks(d.velocity.metrics, d.position.metrics, ref_v, rob_v, f_ar)
     rec["goals_met"] = goals_met(checks)
     rec["velocity_goals_met"] = goals_met(_velocity_subset(checks))
@@ -140,13 +136,12 @@ def run_axis(i: int, axis: Any, options: DesignOptions) -> dict[str, Any]:
     rec["checks"] = [c.as_dict() for c in checks]
     # the PI yardsticks on the goals that do not refer to a PI
     pis: dict[str, tuple[dict[str, Any], dict[str, Any] | None]] = {}
-    if base:
-        pis["reference PI"] = (ref_v, _metrics(base["position"]["metrics"]))
-        pis["reference PI, b-weighted"] = (_metrics(base["velocity"]["setpoint_weighted"]["metrics"]), None)
-    if d.robust_baseline:
-        rv = d.robust_baseline["velocity"]
+    if base is not None:
+        pis["reference PI"] = (ref_v, base.position.metrics)
+        pis["reference PI, b-weighted"] = (base.velocity.weighted_metrics, None)
+    if d.robust_baseline is not None:
         pis["robust PI"] = (rob_v, None)
-        pis["robust PI, b-weighted"] = (_metrics(rv["setpoint_weighted"]["metrics"]), None)
+        pis["robust PI, b-weighted"] = (d.robust_baseline.velocity.weighted_metrics, None)
     pi_rec = {}
     for name, (vm, pm) in pis.items():
         pc = pi_goal_checks(vm, f_ar, position=pm)

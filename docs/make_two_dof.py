@@ -37,16 +37,16 @@ def main() -> None:
     af = load_example("paper")
     ax = af.axis
     d = design_axis(ax, options=DesignOptions(weights="four-block", sample_time=af.sample_time))
-    ref = d.baseline["velocity"]
-    rob = d.robust_baseline["velocity"]
-    b = rob["setpoint_weighted"]["b"]
+    ref = d.baseline.velocity
+    rob = d.robust_baseline.velocity
+    b = rob.setpoint_weight
     loops = {
         "H∞ four-block + prefilter": velocity_loop(ax, d.velocity.continuous, prefilter=d.velocity.prefilter),
-        f"reference-tuned PI (kp {ref['kp']:.3g}, ki {ref['ki']:.3g})": velocity_loop(
-            ax, pi_controller(ref["kp"], ref["ki"])
+        f"reference-tuned PI (kp {ref.kp:.3g}, ki {ref.ki:.3g})": velocity_loop(
+            ax, pi_controller(ref.kp, ref.ki)
         ),
-        f"robust PI (kp {rob['kp']:.3g}, ki {rob['ki']:.3g}, b {b:.2f})": velocity_loop(
-            ax, pi_controller(rob["kp"], rob["ki"]), prefilter=setpoint_prefilter(rob["ki"], b)
+        f"robust PI (kp {rob.kp:.3g}, ki {rob.ki:.3g}, b {b:.2f})": velocity_loop(
+            ax, pi_controller(rob.kp, rob.ki), prefilter=setpoint_prefilter(rob.ki, b)
         ),
     }
     t_ref = np.linspace(0.0, 0.6, 3001)
@@ -88,10 +88,10 @@ def main() -> None:
             "prefilter": d.velocity.prefilter_info,
             "position": d.position.metrics["continuous"].as_dict(),
         },
-        "reference_pi": {k: ref[k] for k in ("kp", "ki")} | {"metrics": ref["metrics"]["continuous"]},
-        "robust_pi": {k: rob[k] for k in ("kp", "ki", "bounds")}
-        | {"b": b, "metrics": rob["metrics"]["continuous"]},
-        "load_iae_ratio_to_robust_pi": fb.load_iae / rob["metrics"]["continuous"]["load_iae"],
+        "reference_pi": {"kp": ref.kp, "ki": ref.ki, "metrics": ref.metrics["continuous"].as_dict()},
+        "robust_pi": {k: rob.as_dict()[k] for k in ("kp", "ki", "bounds")}
+        | {"b": b, "metrics": rob.metrics["continuous"].as_dict()},
+        "load_iae_ratio_to_robust_pi": fb.load_iae / rob.metrics["continuous"].load_iae,
     }
     (OUT / "two_dof_numbers.json").write_text(json.dumps(numbers, indent=1, default=float))
     print(json.dumps({k: v for k, v in numbers.items() if k != "hinf"}, indent=1, default=float)[:2000])

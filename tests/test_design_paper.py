@@ -98,44 +98,44 @@ def test_robust_pi_yardstick(paper_design, paper_axis):
     from lpv_hinf.analysis.loops import velocity_loop
 
     h = paper_design.velocity.metrics["continuous"]
-    r = paper_design.robust_baseline["velocity"]
-    assert r["bounds"]["feasible"]
-    m = r["metrics"]["continuous"]
-    assert m["zeta_min"] >= h.zeta_min - 1e-6
-    assert m["disk_margin"] >= h.disk_margin * (1 - 1e-3)
-    assert m["noise_gain"] <= h.noise_gain * (1 + 1e-3)
+    r = paper_design.robust_baseline.velocity
+    assert r.bounds.feasible
+    m = r.metrics["continuous"]
+    assert m.zeta_min >= h.zeta_min - 1e-6
+    assert m.disk_margin >= h.disk_margin * (1 - 1e-3)
+    assert m.noise_gain <= h.noise_gain * (1 + 1e-3)
     # re-check the noise gain with python-control's frequency response up to Nyquist (independent)
-    loop = velocity_loop(paper_axis, pi_controller(r["kp"], r["ki"]))
+    loop = velocity_loop(paper_axis, pi_controller(r.kp, r.ki))
     w = np.logspace(-3, math.log10(math.pi / 5e-4), 200_000)
-    C = pi_controller(r["kp"], r["ki"])
+    C = pi_controller(r.kp, r.ki)
     cs = np.abs(
         control.frequency_response(C, w).complex / (1 + control.frequency_response(loop.L, w).complex)
     )
-    assert float(np.max(cs)) == pytest.approx(m["noise_gain"], rel=1e-3)
+    assert float(np.max(cs)) == pytest.approx(m.noise_gain, rel=1e-3)
     # the issue's re-measurement found a PI at 0.36 (10 s IAE); this search finds a better one
-    assert 0.2 < m["load_iae"] < 0.37
+    assert 0.2 < m.load_iae < 0.37
     # and the delivered H-infinity loop is an order of magnitude worse on the load step (stated honestly)
-    assert h.load_iae / m["load_iae"] > 8.0
+    assert h.load_iae / m.load_iae > 8.0
 
 
 def test_setpoint_weighted_pis_on_the_reference(paper_design):
     for blk in (paper_design.baseline, paper_design.robust_baseline):
-        v = blk["velocity"]
-        b = v["setpoint_weighted"]["b"]
+        v = blk.velocity
+        b = v.setpoint_weight
         assert 0.0 <= b <= 1.0
-        plain = v["metrics"]["continuous"]["link"]
-        weighted = v["setpoint_weighted"]["metrics"]["continuous"]["link"]
+        plain = v.metrics["continuous"].link
+        weighted = v.weighted_metrics["continuous"].link
         # the prefilter F = (b s + ki)/(s + ki) never makes the tuned reference cost worse:
-        assert weighted["itae"] <= plain["itae"] * (1 + 1e-6)
+        assert weighted.itae <= plain.itae * (1 + 1e-6)
 
 
 def test_pi_baseline_is_tuned_and_reasonable(paper_design):
-    b = paper_design.baseline["velocity"]
+    b = paper_design.baseline.velocity
     # docs/tutorial.md: a PI tuned for the reference step lands near kp 0.8 A s/rad, ki 0.3 rad/s
-    assert b["kp"] == pytest.approx(0.8, rel=0.25)
-    assert b["ki"] == pytest.approx(0.3, rel=0.35)
-    m = b["metrics"]["continuous"]
-    assert m["zeta_min"] > 0.4 and m["link"]["settling_time"] < 0.2
+    assert b.kp == pytest.approx(0.8, rel=0.25)
+    assert b.ki == pytest.approx(0.3, rel=0.35)
+    m = b.metrics["continuous"]
+    assert m.zeta_min > 0.4 and m.link.settling_time < 0.2
 
 
 def test_controllers_are_implementable(paper_design):
@@ -193,3 +193,30 @@ def test_design_json_follows_the_contract(paper_design):
         assert key in m, key
     for out in ("motor", "link"):
         assert {"overshoot", "settling_time", "settling_time_1pct", "settled"} <= set(m[out])
+
+
+def test_pi_yardsticks_are_typed_and_give_the_design_json_blocks(paper_design):
+    """The report and the CLI read the yardsticks' attributes; as_dict() is their design.json block
+    (the layout of docs/metrics.md, "baseline_pi" / "baseline_robust_pi")."""
+    ref, rob = paper_design.baseline, paper_design.robust_baseline
+    doc = paper_design.to_json()
+    assert doc["baseline_pi"] == ref.as_dict() and doc["baseline_robust_pi"] == rob.as_dict()
+    v = doc["baseline_pi"]["velocity"]
+    assert list(v) == ["kp", "ki", "continuous", "sos", "metrics", "setpoint_weighted", "tuning_cost"]
+    assert (
+        list(doc["baseline_robust_pi"]["velocity"])[-1] == "bounds"
+        and "position" not in doc["baseline_robust_pi"]
+    )
+    assert (v["kp"], v["ki"], v["setpoint_weighted"]["b"]) == (
+        ref.velocity.kp,
+        ref.velocity.ki,
+        ref.velocity.setpoint_weight,
+    )
+    assert v["metrics"]["continuous"] == ref.velocity.metrics["continuous"].as_dict()
+    assert doc["baseline_pi"]["position"]["kp"] == ref.position.kp
+    assert doc["baseline_robust_pi"]["velocity"]["bounds"]["feasible"] is rob.velocity.bounds.feasible
+    # the controllers are the objects the figures draw: C(s) = kp (s + ki) / s (s C -> kp ki), F(0) = 1
+    C, kp, ki = ref.velocity.controller, ref.velocity.kp, ref.velocity.ki
+    assert float(np.real(C(1e-6j) * 1e-6j)) == pytest.approx(kp * ki, rel=1e-5)
+    assert float(np.real(ref.velocity.setpoint_prefilter(0))) == pytest.approx(1.0, rel=1e-12)
+    assert np.array_equal(np.asarray(v["sos"]), ref.velocity.sos)

@@ -212,12 +212,12 @@ def test_default_design_figures_show_pi_and_the_tail(paper_design, tmp_path, cap
     from lpv_hinf.analysis.loops import position_loop
 
     Ts = d.options.sample_time
-    base = d.baseline["_controllers"]
+    base = d.baseline
     taus = []
     for sys in (
         position_loop(d.axis, d.velocity.continuous, d.position.continuous).sys,
         position_loop(d.axis, d.velocity.discrete, d.position.discrete, Ts=Ts).sys,
-        position_loop(d.axis, base["velocity"], base["position"]).sys,
+        position_loop(d.axis, base.velocity.controller, base.position.controller).sys,
     ):
         ev = np.linalg.eigvals(np.asarray(sys.A))  # numpy, independent of metrics.slowest_time_constant
         taus.append(

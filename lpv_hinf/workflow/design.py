@@ -23,6 +23,7 @@ import numpy as np
 
 from .. import __version__
 from ..analysis.baseline import (
+    RobustPI,
     pi_controller,
     setpoint_prefilter,
     tune_pi,
@@ -62,6 +63,9 @@ __all__ = [
     "WEIGHT_FAMILIES",
     "DesignOptions",
     "LoopDesign",
+    "PIVelocity",
+    "PositionP",
+    "PIYardstick",
     "AxisDesign",
     "design_velocity",
     "design_position",
@@ -161,17 +165,108 @@ class LoopDesign:
         return sos_ss(self.prefilter_sos, timebase(self.discrete))
 
 
+@dataclass(frozen=True)
+class PIVelocity:
+    """A velocity-loop PI yardstick of a design: its gains, controllers and metrics by case,
+    plain and with setpoint weighting (``u = kp (b r - y) + ki/s (r - y)``, i.e. the
+    prefilter ``F(s) = (b s + ki) / (s + ki)`` before the PI).
+
+    ``tuning_cost`` is the reference-step cost the reference-tuned PI was tuned for;
+    ``bounds`` what the robust PI was held to (None for the other yardstick).
+    """
+
+    kp: float
+    ki: float
+    controller: control.TransferFunction
+    discrete: control.StateSpace
+    sos: np.ndarray
+    metrics: dict[str, LoopMetrics]
+    setpoint_weight: float
+    setpoint_prefilter: control.TransferFunction
+    setpoint_prefilter_discrete: control.StateSpace
+    setpoint_prefilter_sos: np.ndarray
+    weighted_metrics: dict[str, LoopMetrics]
+    tuning_cost: float | None = None
+    bounds: RobustPI | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        """The ``velocity`` block of ``baseline_pi`` / ``baseline_robust_pi`` in design.json."""
+        out: dict[str, Any] = {
+            "kp": self.kp,
+            "ki": self.ki,
+            "continuous": zpk_dict(self.controller),
+            "sos": self.sos.tolist(),
+            "metrics": {k: v.as_dict() for k, v in self.metrics.items()},
+            "setpoint_weighted": {
+                "b": self.setpoint_weight,
+                "prefilter": {
+                    "continuous": zpk_dict(self.setpoint_prefilter),
+                    "sos": self.setpoint_prefilter_sos.tolist(),
+                },
+                "metrics": {k: v.as_dict() for k, v in self.weighted_metrics.items()},
+            },
+        }
+        if self.tuning_cost is not None:
+            out["tuning_cost"] = self.tuning_cost
+        if self.bounds is not None:
+            rp = self.bounds
+            out["bounds"] = {
+                "zeta_min": rp.zeta_floor,
+                "disk_margin": rp.disk_margin_floor,
+                "noise_gain": rp.noise_gain_ceiling,
+                "feasible": rp.feasible,
+                "violation": rp.violation,
+                "evaluations": rp.evaluations,
+            }
+        return out
+
+
+@dataclass(frozen=True)
+class PositionP:
+    """The proportional position controller tuned around a velocity PI, and its metrics by case."""
+
+    kp: float
+    controller: control.TransferFunction
+    discrete: control.StateSpace
+    metrics: dict[str, LoopMetrics]
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "kp": self.kp,
+            "continuous": zpk_dict(self.controller),
+            "metrics": {k: v.as_dict() for k, v in self.metrics.items()},
+        }
+
+
+@dataclass(frozen=True)
+class PIYardstick:
+    """A PI yardstick of a design: the velocity PI and, for the reference-tuned one, the P
+    position loop around it (docs/metrics.md, "two PI yardsticks")."""
+
+    velocity: PIVelocity
+    position: PositionP | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        """``baseline_pi`` / ``baseline_robust_pi`` of design.json."""
+        out: dict[str, Any] = {"velocity": self.velocity.as_dict()}
+        if self.position is not None:
+            out["position"] = self.position.as_dict()
+        return out
+
+
 @dataclass
 class AxisDesign:
+    """One designed axis: both loops, the PI yardsticks (None when not run), the options."""
+
     axis: AxisParameters
     specs: TimeSpecs
     position_specs: TimeSpecs
     options: DesignOptions
     velocity: LoopDesign
     position: LoopDesign
-    baseline: dict[str, Any] | None
+    baseline: PIYardstick | None
     elapsed: float = math.nan
-    robust_baseline: dict[str, Any] | None = None
+    robust_baseline: PIYardstick | None = None
 
     def to_json(self) -> dict[str, Any]:
         """The ``design.json`` document of docs/metrics.md (plus extra keys)."""
@@ -188,9 +283,9 @@ class AxisDesign:
             "elapsed_s": self.elapsed,
         }
         if self.baseline is not None:
-            out["baseline_pi"] = self.baseline
+            out["baseline_pi"] = self.baseline.as_dict()
         if self.robust_baseline is not None:
-            out["baseline_robust_pi"] = self.robust_baseline
+            out["baseline_robust_pi"] = self.robust_baseline.as_dict()
         return out
 
 
@@ -709,15 +804,18 @@ def design_position(
     return d
 
 
-def _pi_block(
+def _pi_velocity(
     axis: AxisParameters,
     ax30: AxisParameters,
     kp: float,
     ki: float,
     b: float,
     Ts: float,
-) -> tuple[dict[str, Any], dict[str, Any]]:
-    """design.json block of a velocity PI (plain and setpoint-weighted) and its controllers."""
+    *,
+    tuning_cost: float | None = None,
+    bounds: RobustPI | None = None,
+) -> PIVelocity:
+    """A velocity PI (plain and setpoint-weighted): its controllers and metrics by case."""
     Cv = pi_controller(kp, ki)
     F = setpoint_prefilter(ki, b)
     nyq = math.pi / Ts
@@ -738,22 +836,10 @@ def _pi_block(
         "continuous_plus30": velocity_metrics(ax30, Cv, prefilter=F, nyquist=nyq),
         "discrete_plus30": velocity_metrics(ax30, Cvd, Ts=Ts, prefilter=Fd),
     }
-    block = {
-        "kp": kp,
-        "ki": ki,
-        "continuous": zpk_dict(Cv),
-        "sos": sos_v.tolist(),
-        "metrics": {k: v.as_dict() for k, v in vm.items()},
-        "setpoint_weighted": {
-            "b": b,
-            "prefilter": {"continuous": zpk_dict(F), "sos": sos_f.tolist()},
-            "metrics": {k: v.as_dict() for k, v in wm.items()},
-        },
-    }
-    return block, {"velocity": Cv, "velocity_discrete": Cvd, "prefilter": F, "prefilter_discrete": Fd}
+    return PIVelocity(kp, ki, Cv, Cvd, sos_v, vm, b, F, Fd, sos_f, wm, tuning_cost, bounds)
 
 
-def baseline_design(axis: AxisParameters, specs: TimeSpecs, pspecs: TimeSpecs, Ts: float) -> dict[str, Any]:
+def baseline_design(axis: AxisParameters, specs: TimeSpecs, pspecs: TimeSpecs, Ts: float) -> PIYardstick:
     """The reference-tuned PI yardstick and its metrics (``baseline_pi`` of design.json).
 
     The velocity PI is tuned for the reference step (:func:`tune_pi`), its
@@ -763,8 +849,8 @@ def baseline_design(axis: AxisParameters, specs: TimeSpecs, pspecs: TimeSpecs, T
     kp, ki, cost = tune_pi(axis, specs)
     b, _ = tune_setpoint_weight(axis, kp, ki, specs)
     ax30 = axis.with_(link_inertia=axis.link_inertia * ROBUSTNESS_INERTIA_FACTOR)
-    vblock, ctrl = _pi_block(axis, ax30, kp, ki, b, Ts)
-    Cv, Cvd = ctrl["velocity"], ctrl["velocity_discrete"]
+    vel = _pi_velocity(axis, ax30, kp, ki, b, Ts, tuning_cost=cost)
+    Cv, Cvd = vel.controller, vel.discrete
     kpp, _ = tune_position_p(axis, Cv, pspecs)
     Cp = control.tf([kpp], [1.0])
     Cpd = sos_ss(discretize(Cp, Ts), Ts)
@@ -774,20 +860,12 @@ def baseline_design(axis: AxisParameters, specs: TimeSpecs, pspecs: TimeSpecs, T
         "discrete": position_metrics(axis, Cvd, Cpd, Ts=Ts),
         "continuous_plus30": position_metrics(ax30, Cv, Cp, nyquist=nyq),
     }
-    return {
-        "velocity": vblock | {"tuning_cost": cost},
-        "position": {
-            "kp": kpp,
-            "continuous": zpk_dict(Cp),
-            "metrics": {k: v.as_dict() for k, v in pm.items()},
-        },
-        "_controllers": ctrl | {"position": Cp, "position_discrete": Cpd},
-    }
+    return PIYardstick(vel, PositionP(kpp, Cp, Cpd, pm))
 
 
 def robust_baseline_design(
     axis: AxisParameters, specs: TimeSpecs, hinf_velocity: LoopMetrics, Ts: float
-) -> dict[str, Any]:
+) -> PIYardstick:
     """The robust-PI yardstick (``baseline_robust_pi`` of design.json).
 
     The PI with the lowest load IAE whose ``zeta_min``, disk margin and noise
@@ -804,16 +882,7 @@ def robust_baseline_design(
     )
     b, _ = tune_setpoint_weight(axis, rp.kp, rp.ki, specs)
     ax30 = axis.with_(link_inertia=axis.link_inertia * ROBUSTNESS_INERTIA_FACTOR)
-    vblock, ctrl = _pi_block(axis, ax30, rp.kp, rp.ki, b, Ts)
-    vblock["bounds"] = {
-        "zeta_min": rp.zeta_floor,
-        "disk_margin": rp.disk_margin_floor,
-        "noise_gain": rp.noise_gain_ceiling,
-        "feasible": rp.feasible,
-        "violation": rp.violation,
-        "evaluations": rp.evaluations,
-    }
-    return {"velocity": vblock, "_controllers": ctrl}
+    return PIYardstick(_pi_velocity(axis, ax30, rp.kp, rp.ki, b, Ts, bounds=rp))
 
 
 def design_checks(d: AxisDesign) -> list[Any]:

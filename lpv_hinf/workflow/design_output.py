@@ -105,39 +105,39 @@ def controller_sets(d: AxisDesign) -> list[ControllerSet]:
     """
     v, p = d.velocity, d.position
     sets = [ControllerSet("H-inf", v.continuous, p.continuous, "C0", v.discrete, p.discrete)]
-    if d.baseline:
-        base = d.baseline["_controllers"]
+    if d.baseline is not None:
+        base = d.baseline.velocity
         sets.append(
             ControllerSet(
                 "PI (reference-tuned)",
-                base["velocity"],
-                base["position"],
+                base.controller,
+                None if d.baseline.position is None else d.baseline.position.controller,
                 "C3",
                 position_label="P around the reference-tuned PI",
             )
         )
-        b = d.baseline["velocity"]["setpoint_weighted"]["b"]
+        b = base.setpoint_weight
         if b < 0.999:
             sets.append(
                 ControllerSet(
                     f"PI (reference-tuned), setpoint weight b={b:.2f}",
-                    base["velocity"],
+                    base.controller,
                     None,
                     "C5",
-                    velocity_prefilter=base["prefilter"],
+                    velocity_prefilter=base.setpoint_prefilter,
                 )
             )
-    if d.robust_baseline:
-        rb = d.robust_baseline["_controllers"]
-        b = d.robust_baseline["velocity"]["setpoint_weighted"]["b"]
-        sets.append(ControllerSet("robust PI", rb["velocity"], None, "C1"))
+    if d.robust_baseline is not None:
+        rb = d.robust_baseline.velocity
+        b = rb.setpoint_weight
+        sets.append(ControllerSet("robust PI", rb.controller, None, "C1"))
         sets.append(
             ControllerSet(
                 f"robust PI, setpoint weight b={b:.2f}",
-                rb["velocity"],
+                rb.controller,
                 None,
                 "C2",
-                velocity_prefilter=rb["prefilter"],
+                velocity_prefilter=rb.setpoint_prefilter,
             )
         )
     return sets
@@ -380,26 +380,25 @@ def summary_text(d: AxisDesign) -> str:
     ]
     gains = []
     for label, blk in (("reference PI", d.baseline), ("robust PI", d.robust_baseline)):
-        if not blk:
+        if blk is None:
             continue
-        v = blk["velocity"]
-        sw = v["setpoint_weighted"]
-        text = f"{label}: kp = {v['kp']:.4g} A s/rad, ki = {v['ki']:.4g} rad/s, "
-        text += f"setpoint weight b = {sw['b']:.3g}"
-        if "bounds" in v:
-            bd = v["bounds"]
+        v = blk.velocity
+        text = f"{label}: kp = {v.kp:.4g} A s/rad, ki = {v.ki:.4g} rad/s, "
+        text += f"setpoint weight b = {v.setpoint_weight:.3g}"
+        if v.bounds is not None:
+            bd = v.bounds
             text += (
-                f"; held to zeta >= {bd['zeta_min']:.3g}, disk margin >= {bd['disk_margin']:.3g}, "
-                f"noise gain <= {bd['noise_gain']:.3g} ({'met' if bd['feasible'] else 'NOT met'})"
+                f"; held to zeta >= {bd.zeta_floor:.3g}, disk margin >= {bd.disk_margin_floor:.3g}, "
+                f"noise gain <= {bd.noise_gain_ceiling:.3g} ({'met' if bd.feasible else 'NOT met'})"
             )
         gains.append(text)
-        for k, m in v["metrics"].items():
-            rows.append((f"{label} velocity {k}", m))
+        for k, m in v.metrics.items():
+            rows.append((f"{label} velocity {k}", m.as_dict()))
         for k in ("continuous", "discrete"):
-            rows.append((f"{label} velocity {k}, b-weighted", sw["metrics"][k]))
-        if "position" in blk:
-            for k, m in blk["position"]["metrics"].items():
-                rows.append((f"{label} + P position {k}", m))
+            rows.append((f"{label} velocity {k}, b-weighted", v.weighted_metrics[k].as_dict()))
+        if blk.position is not None:
+            for k, m in blk.position.metrics.items():
+                rows.append((f"{label} + P position {k}", m.as_dict()))
     lines.extend(metrics_table(rows))
     lines.extend(gains)
     lines.append(f"elapsed {d.elapsed:.1f} s")
