@@ -419,7 +419,7 @@ def test_box_and_delay(tmp_path, axis):
     # a velocity gain near the stability limit: stable at the node, unstable in the box
     hot = sos_ss(_sections(KP * 40, KI), TS)
     nominal = V._robust_eval(axis, hot, Cp, TS)
-    assert nominal["velocity_radius"] < 1
+    assert nominal.velocity_radius < 1
     bad = V.box_search(axis, hot, Cp, TS, box)
     assert not bad.stable and bad.worst["motor_inertia"].relative < 0
     assert V.delay_check(axis, hot, Cp, TS).velocity_radius > 1
@@ -451,13 +451,13 @@ def test_box_figures_agree_with_the_full_loop_evaluation(axis):
             )
             fast, full = fig(ax), V._robust_eval(ax, Cv, Cp, TS, F)
             for loop in ("velocity", "position"):
-                r = full[f"{loop}_radius"]
-                assert fast[f"{loop}_radius"] == pytest.approx(r, abs=1e-10)
+                r = full.radius(loop)
+                assert fast.radius(loop) == pytest.approx(r, abs=1e-10)
                 if r < 1.0:
-                    assert fast[f"{loop}_disk_margin"] == pytest.approx(full[f"{loop}_disk_margin"], rel=1e-8)
+                    assert fast.disk_margin(loop) == pytest.approx(full.disk_margin(loop), rel=1e-8)
                 else:
                     unstable += 1
-                    assert fast[f"{loop}_disk_margin"] == 0.0 == full[f"{loop}_disk_margin"]
+                    assert fast.disk_margin(loop) == 0.0 == full.disk_margin(loop)
     assert unstable > 0  # the hot controller leaves the stable region somewhere in the box
 
 

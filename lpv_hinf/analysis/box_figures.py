@@ -33,6 +33,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..model.axis import AxisParameters, axis_ss
+from .verify_records import LoopRobustness
 
 __all__ = ["BoxLoopFigures"]
 
@@ -102,9 +103,9 @@ class BoxLoopFigures:
         Points of the fixed logarithmic frequency grid (up to the Nyquist frequency).
 
     Calling the object with an :class:`~lpv_hinf.model.axis.AxisParameters`
-    returns ``velocity_radius``, ``velocity_disk_margin``, ``position_radius``,
-    ``position_disk_margin`` (margin 0 for an unstable loop), the keys of the
-    full evaluation in :mod:`lpv_hinf.analysis.verify`.
+    returns a :class:`~lpv_hinf.analysis.verify_records.LoopRobustness` (spectral radius and
+    disk margin of both loops, margin 0 for an unstable loop), the record of the full
+    evaluation in :mod:`lpv_hinf.analysis.verify`.
     """
 
     def __init__(
@@ -255,14 +256,13 @@ class BoxLoopFigures:
 
     # -- the figures -------------------------------------------------------------
 
-    def __call__(self, axis: AxisParameters) -> dict[str, float]:
+    def __call__(self, axis: AxisParameters) -> LoopRobustness:
         Ad, Bd = self._plant(axis)
         Av, Ap = self._closed_loops(Ad, Bd)
         plant = _Response(Ad, Bd, np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]), [0.0, 0.0])
-        out: dict[str, float] = {}
+        out: list[float] = []
         for loop, A in (("velocity", Av), ("position", Ap)):
             poles = np.linalg.eigvals(A)
             rho = float(np.max(np.abs(poles)))
-            out[f"{loop}_radius"] = rho
-            out[f"{loop}_disk_margin"] = 1.0 / self._peak(loop, poles, plant) if rho < 1.0 else 0.0
-        return out
+            out += [rho, 1.0 / self._peak(loop, poles, plant) if rho < 1.0 else 0.0]
+        return LoopRobustness(*out)

@@ -749,20 +749,14 @@ def _robust_eval(
     Cp: control.StateSpace,
     Ts: float,
     Fv: control.LTI | None = None,
-) -> dict[str, float]:
+) -> LoopRobustness:
     """Spectral radius and disk margin of both discrete loops (0 margin when unstable); the
     position loop closed through the velocity prefilter ``Fv``."""
-    out: dict[str, float] = {}
-    for loop in _LOOPS:
-        cl = (
-            velocity_loop(axis, Cv, Ts=Ts)
-            if loop == "velocity"
-            else position_loop(axis, Cv, Cp, Ts=Ts, velocity_prefilter=Fv)
-        )
+    out: list[float] = []
+    for cl in (velocity_loop(axis, Cv, Ts=Ts), position_loop(axis, Cv, Cp, Ts=Ts, velocity_prefilter=Fv)):
         rho = spectral_abscissa(cl.sys)
-        out[f"{loop}_radius"] = rho
-        out[f"{loop}_disk_margin"] = _disk_margin(cl.L) if rho < 1.0 else 0.0
-    return out
+        out += [rho, _disk_margin(cl.L) if rho < 1.0 else 0.0]
+    return LoopRobustness(*out)
 
 
 def _disk_margin(L: control.StateSpace) -> float:
@@ -778,12 +772,12 @@ def _disk_margin(L: control.StateSpace) -> float:
         return float(2.0 / np.max(np.abs((1.0 - h) / (1.0 + h))))
 
 
-def _score(ev: Mapping[str, float]) -> tuple[float, str]:
+def _score(ev: LoopRobustness) -> tuple[float, str]:
     """Worst of both loops: the disk margin when stable, ``1 - radius`` (< 0) when not."""
     best = (math.inf, "")
     for loop in _LOOPS:
-        rho = ev[f"{loop}_radius"]
-        s = ev[f"{loop}_disk_margin"] if rho < 1.0 else min(1.0 - rho, -1e-12)
+        rho = ev.radius(loop)
+        s = ev.disk_margin(loop) if rho < 1.0 else min(1.0 - rho, -1e-12)
         if s < best[0]:
             best = (s, loop)
     return best
@@ -828,7 +822,7 @@ def box_search(
     if not names:
         ev = _robust_eval(axis, Cv, Cp, Ts, Fv)
         s, loop = _score(ev)
-        return BoxResult(s, loop, {}, LoopRobustness(**ev), 1)
+        return BoxResult(s, loop, {}, ev, 1)
     nominal = axis.as_dict()
     half = np.array([box.relative[n] for n in names])
     cache: dict[tuple[float, ...], tuple[float, str, dict[str, float]]] = {}
@@ -877,7 +871,7 @@ def box_search(
     worst_plant = {
         n: ParameterOffset(getattr(ax_w, n), float(h * xi)) for n, h, xi in zip(names, half, worst_x)
     }
-    return BoxResult(s, loop, worst_plant, LoopRobustness(**ev), len(cache), optimizer, screening)
+    return BoxResult(s, loop, worst_plant, ev, len(cache), optimizer, screening)
 
 
 def delay_check(
@@ -894,7 +888,7 @@ def delay_check(
     """
     z1 = control.ss(control.tf([1.0], [1.0, 0.0], Ts))
     Cvd = control.series(Cv, z1)
-    return LoopRobustness(**_robust_eval(axis, control.ss(Cvd), Cp, Ts, Fv))
+    return _robust_eval(axis, control.ss(Cvd), Cp, Ts, Fv)
 
 
 # ---------------------------------------------------------------------------
