@@ -90,65 +90,30 @@ def main() -> None:
     }
     for key, ds in sets.items():
         panels = [("nominal link inertia", curves(ax, *ds)), ("+30 % link inertia", curves(ax30, *ds))]
-        plot_responses(
-            panels,
-            OUT / f"tutorial_{key}_step.png",
-            outputs=("motor_velocity", "link_velocity"),
-            t_end=2.0 if key == "standard" else 1.0,
-            ylabel="velocity [rad/s] (link x Kr)",
-            title=f"velocity step: {ds[0][0]}",
-        )
-        plot_responses(
-            panels,
-            OUT / f"tutorial_{key}_load.png",
-            outputs=("motor_velocity", "link_velocity"),
-            input_index=1,
-            t_end=2.0,
-            ylabel="velocity deviation [rad/s]",
-            title=f"unit current step at the plant input: {ds[0][0]}",
-            reference=None,
-        )
+        plot_responses(panels, OUT / f"tutorial_{key}_step.png", outputs=("motor_velocity", "link_velocity"),
+                       t_end=2.0 if key == "standard" else 1.0, ylabel="velocity [rad/s] (link x Kr)",
+                       title=f"velocity step: {ds[0][0]}")
+        plot_responses(panels, OUT / f"tutorial_{key}_load.png", outputs=("motor_velocity", "link_velocity"),
+                       input_index=1, t_end=2.0, ylabel="velocity deviation [rad/s]",
+                       title=f"unit current step at the plant input: {ds[0][0]}", reference=None)
     G = control.tf(axis_ss(ax)[0, 0])
     for key, d in (("standard", std), ("ours", ours)):
-        plot_weights(
-            G,
-            d.continuous,
-            d.weights.WS,
-            d.weights.WT,
-            OUT / f"tutorial_{key}_weights.png",
-            title=f"{key}: |S|, |T| against the weights",
-            S_target=d.weights.S_target,
-            T_target=d.weights.T_target,
-        )
+        plot_weights(G, d.continuous, d.weights.WS, d.weights.WT, OUT / f"tutorial_{key}_weights.png",
+                     title=f"{key}: |S|, |T| against the weights", S_target=d.weights.S_target,
+                     T_target=d.weights.T_target)
     rows = tradeoff(ax, field="disturbance_gain", values=[0.05, 0.1, 0.2, 0.3, 0.44, 0.6, 0.8, 1.2, 1.8])
     numbers["tradeoff_disturbance_gain"] = rows
-    plot_tradeoff(
-        rows,
-        "disturbance_gain",
-        OUT / "tutorial_tradeoff.png",
-        pi_iae=numbers["pi"]["continuous"]["load_iae"],
-        title="the disturbance-channel gain trades load rejection against the reference step",
-    )
+    plot_tradeoff(rows, "disturbance_gain", OUT / "tutorial_tradeoff.png",
+                  pi_iae=numbers["pi"]["continuous"]["load_iae"],
+                  title="the disturbance-channel gain trades load rejection against the reference step")
     rows2 = tradeoff(ax, field="dipole_zero_ratio", values=[0.08, 0.12, 0.169, 0.25, 0.35, 0.5])
     numbers["tradeoff_dipole_zero_ratio"] = rows2
-    plot_tradeoff(
-        rows2,
-        "dipole_zero_ratio",
-        OUT / "tutorial_tradeoff_dipole.png",
-        pi_iae=numbers["pi"]["continuous"]["load_iae"],
-        title="the dipole of T*",
-    )
+    plot_tradeoff(rows2, "dipole_zero_ratio", OUT / "tutorial_tradeoff_dipole.png",
+                  pi_iae=numbers["pi"]["continuous"]["load_iae"], title="the dipole of T*")
     (OUT / "tutorial_numbers.json").write_text(json.dumps(numbers, indent=1, default=float))
-    print(
-        json.dumps(
-            {
-                k: numbers[k]["continuous"] if "continuous" in numbers[k] else None
-                for k in ("standard", "paper_zero_preserving", "zero_preserving", "pi")
-            },
-            indent=1,
-            default=float,
-        )
-    )
+    print(json.dumps({k: numbers[k]["continuous"] if "continuous" in numbers[k] else None
+                      for k in ("standard", "paper_zero_preserving", "zero_preserving", "pi")}, indent=1,
+                     default=float))
 
 
 if __name__ == "__main__":
