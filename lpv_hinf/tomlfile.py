@@ -18,6 +18,7 @@ import numpy as np
 import tomllib
 
 from .errors import LpvHinfError
+from .textfile import read_text
 
 __all__ = ["read_toml", "toml_text", "toml_value"]
 
@@ -29,12 +30,7 @@ def read_toml(path: str | Path, what: str, error: type[LpvHinfError]) -> tuple[d
     or ``"<path>: not valid TOML (...)"``.
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise error(f"{p}: no such {what}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise error(f"{p}: cannot read ({exc})") from None
+    text = read_text(p, what, error)
     try:
         return tomllib.loads(text), text
     except tomllib.TOMLDecodeError as exc:

@@ -15,6 +15,8 @@ LAYERS = {
     "_exports": 0,
     "errors": 0,
     "tomlfile": 0,
+    "jsonfile": 0,
+    "textfile": 0,
     "lti": 0,
     "roots": 0,
     "model": 1,
