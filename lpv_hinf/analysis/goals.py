@@ -37,6 +37,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
+from ..jsonfile import json_number
 from .metrics import LoopMetrics, StepMetrics
 from .targets import Check, Point
 
@@ -248,18 +249,23 @@ def goals_met(checks: list[Check]) -> bool:
 _NAN_FIELDS = ("horizon", "final_value")
 
 
-def _unnone(name: str, x: Any) -> Any:
-    if x is not None:
-        return x
-    return math.nan if name in _NAN_FIELDS else math.inf
+def _number(name: str, x: Any) -> Any:
+    if x is None:
+        # null: NaN by the package's JSON convention; documents written before it used
+        # null for every non-finite number, which for all fields but these meant "unbounded"
+        return math.nan if name in _NAN_FIELDS else math.inf
+    if isinstance(x, str):
+        return json_number(x)
+    return x
 
 
 def metrics_from_dict(d: Mapping[str, Any]) -> LoopMetrics:
-    """A :class:`LoopMetrics` back from its ``as_dict()`` (design.json).
+    """A :class:`LoopMetrics` back from its ``as_dict()`` or that dict as JSON values.
 
-    ``as_dict`` writes non-finite numbers as ``None`` ("unbounded / not defined"): read back
-    as NaN for the horizons and final values, as ``inf`` for every other field (times, norms,
-    IAEs, for which unbounded is the meaning).
+    Reads the floats of ``as_dict()`` and the JSON spelling of design.json / verify.json
+    (``"inf"``, ``"-inf"``; see :mod:`lpv_hinf.jsonfile`) to the same numbers; ``null``
+    reads as NaN for the horizons and final values and as ``inf`` for every other field
+    (times, norms, IAEs, where only "unbounded" can be meant).
     """
     kw: dict[str, Any] = {}
     for f in fields(LoopMetrics):
@@ -267,7 +273,7 @@ def metrics_from_dict(d: Mapping[str, Any]) -> LoopMetrics:
             continue
         v = d[f.name]
         if f.name in ("motor", "link"):
-            kw[f.name] = None if v is None else StepMetrics(**{k: _unnone(k, x) for k, x in v.items()})
+            kw[f.name] = None if v is None else StepMetrics(**{k: _number(k, x) for k, x in v.items()})
         else:
-            kw[f.name] = _unnone(f.name, v)
+            kw[f.name] = _number(f.name, v)
     return LoopMetrics(**kw)

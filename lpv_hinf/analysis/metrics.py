@@ -152,14 +152,13 @@ class LoopMetrics:
     current_peak: float = math.inf
 
     def as_dict(self) -> dict:
-        d = {}
-        for k, v in asdict(self).items():
-            if isinstance(v, float) and not math.isfinite(v):
-                v = None  # JSON has no inf/nan: None means "unbounded / not defined"
-            if isinstance(v, dict):
-                v = {a: (None if isinstance(b, float) and not math.isfinite(b) else b) for a, b in v.items()}
-            d[k] = v
-        return d
+        """Every field as a plain dict (``motor``/``link`` as dicts), numbers as they are.
+
+        Non-finite numbers stay floats; the JSON writers spell them ``"inf"``/``null``
+        (:mod:`lpv_hinf.jsonfile`) and :func:`lpv_hinf.analysis.goals.metrics_from_dict`
+        reads either form back.
+        """
+        return asdict(self)
 
 
 def _band_time(t: np.ndarray, err: np.ndarray, band: float) -> tuple[float, bool]:

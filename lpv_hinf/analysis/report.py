@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import base64
 import html
-import json
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -35,6 +34,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..errors import LpvHinfError  # noqa: E402
+from ..jsonfile import write_json  # noqa: E402
 from ..lti.frequency import freqresp  # noqa: E402
 from ..model.axis import _UNITS as PARAMETER_UNITS  # noqa: E402
 from .metrics import _sens  # noqa: E402
@@ -787,8 +787,7 @@ def write_report(result: VerifyResult, directory: str | Path) -> dict[str, Any]:
 
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
-    jpath = d / "verify.json"
-    jpath.write_text(json.dumps(result.to_json(), indent=1, allow_nan=False))
+    jpath = write_json(d / "verify.json", result.to_json())
     figures: list[Path] = []
     for stem, title, loop, field in HEATMAPS:
         figures.append(plot_heatmap(result, stem, title, loop, field, d / f"heat_{stem}.png"))

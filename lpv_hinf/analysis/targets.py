@@ -41,10 +41,10 @@ from pathlib import Path
 from typing import Any
 
 import control
-import numpy as np
 import tomllib
 
 from ..errors import LpvHinfError
+from ..jsonfile import json_value
 from ..lti.norms import spectral_abscissa
 from ..model.axis import AxisParameters, anti_resonance
 from .loops import position_loop, velocity_loop
@@ -187,11 +187,8 @@ def _fmt(x: float | None) -> str:
 
 
 def _num(x: Any) -> Any:
-    if isinstance(x, (np.floating, np.integer)):
-        x = x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None if math.isnan(x) else ("inf" if x > 0 else "-inf")
-    return x
+    """A number as a JSON value (``"inf"``/``"-inf"``, NaN as ``None``; :mod:`lpv_hinf.jsonfile`)."""
+    return json_value(x)
 
 
 @dataclass

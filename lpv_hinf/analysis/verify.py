@@ -82,6 +82,7 @@ from ..errors import LpvHinfError
 from ..implement.discrete import discretize, sos_ss
 from ..implement.scheduler import CascadeRunner, Schedule, ScheduledController
 from ..implement.table import ScheduleTable, grid_shape, read_table
+from ..jsonfile import json_number, json_value
 from ..lti.frequency import freqresp
 from ..lti.norms import hinf_norm, spectral_abscissa
 from ..model.axis import PHYSICAL_NAMES, AxisParameters, anti_resonance, axis_ss
@@ -186,7 +187,7 @@ class VerifyConfig:
 
     def as_dict(self) -> dict[str, Any]:
         return {
-            "thresholds": _jsonable(dataclasses.asdict(self.thresholds)),
+            "thresholds": json_value(dataclasses.asdict(self.thresholds)),
             "box": {**self.box.relative, **{k: getattr(self.box, k) for k in _BOX_SETTINGS}},
             "moving": dataclasses.asdict(self.moving),
             "baseline": {"enabled": self.baseline},
@@ -290,18 +291,6 @@ def load_config(path: str | os.PathLike[str] | None = None) -> VerifyConfig:
 # ---------------------------------------------------------------------------
 # points, plant, controllers
 # ---------------------------------------------------------------------------
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return [_jsonable(v) for v in x.tolist()]
-    if isinstance(x, (np.bool_,)):
-        return bool(x)
-    return _num(x)
 
 
 class PlantModel:
@@ -579,7 +568,7 @@ def metrics_record(metrics: Mapping[str, LoopMetrics], f_ar: float) -> dict[str,
     """JSON-ready numbers of both loops, plus link settling in units of ``1/f_ar``."""
     out: dict[str, Any] = {"f_ar_hz": f_ar}
     for loop, m in metrics.items():
-        d = _jsonable(dataclasses.asdict(m))
+        d = json_value(dataclasses.asdict(m))
         d["link_settling_far"] = (
             _num(m.link.settling_time * f_ar) if m.link is not None and m.link.settled else None
         )
@@ -1346,7 +1335,7 @@ def baseline_at(
     key = _baseline_key(axis, specs)
     gains = None
     if cache is not None and key in cache:
-        gains = tuple(cache[key])
+        gains = tuple(json_number(v) for v in cache[key])
     elif key in _BASELINE_MEMO:
         gains = _BASELINE_MEMO[key]
     if gains is None:
@@ -1389,7 +1378,7 @@ def robust_baseline_at(
     doc = json.dumps({"axis": axis.as_dict(), "bounds": bounds, "Ts": Ts}, sort_keys=True)
     key = "robust:" + hashlib.sha256(doc.encode()).hexdigest()[:24]
     if cache is not None and key in cache:
-        gains = dict(cache[key])
+        gains = {k: json_number(v) for k, v in cache[key].items()}
     else:
         r = tune_robust_pi(
             axis,
@@ -1553,7 +1542,7 @@ class VerifyResult:
                 k: {kk: vv for kk, vv in v.items() if kk != "series"} for k, v in self.moving["cases"].items()
             }
         t = self.table
-        return _jsonable(
+        return json_value(
             {
                 "table": self.table_path,
                 "passed": self.passed,

@@ -28,7 +28,6 @@ _MODULES: dict[str, tuple[str, ...]] = {
         "write_design",
         "write_design_figures",
         "summary_text",
-        "write_json_atomic",
     ),
     "executors": (
         "EXECUTOR_KINDS",

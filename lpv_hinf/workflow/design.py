@@ -34,6 +34,7 @@ from ..analysis.loops import timebase
 from ..analysis.metrics import LoopMetrics, position_metrics, velocity_metrics
 from ..errors import LpvHinfError, SpecError, SynthesisError
 from ..implement.discrete import DEFAULT_SAMPLE_TIME, discretize, sos_ss
+from ..jsonfile import json_value
 from ..lti.pole_zero import zpk
 from ..model.axis import AxisParameters, anti_resonance, axis_ss
 from ..synthesis.hinf import SynthesisResult, synthesize
@@ -174,7 +175,12 @@ class AxisDesign:
     robust_baseline: dict[str, Any] | None = None
 
     def to_json(self) -> dict[str, Any]:
-        """The ``design.json`` document of docs/metrics.md (plus extra keys)."""
+        """The ``design.json`` document of docs/metrics.md (plus extra keys), as JSON values.
+
+        Non-finite numbers are spelled as in every JSON document of the package
+        (:mod:`lpv_hinf.jsonfile`): ``"inf"``/``"-inf"``, NaN as ``null``.  The baselines'
+        ``_controllers`` (python-control objects for the figures) are left out.
+        """
         o = self.options
         out: dict[str, Any] = {
             "axis": self.axis.as_dict(include_limits=True),
@@ -187,11 +193,10 @@ class AxisDesign:
             "solver": o.solver,
             "elapsed_s": self.elapsed,
         }
-        if self.baseline is not None:
-            out["baseline_pi"] = self.baseline
-        if self.robust_baseline is not None:
-            out["baseline_robust_pi"] = self.robust_baseline
-        return out
+        for key, block in (("baseline_pi", self.baseline), ("baseline_robust_pi", self.robust_baseline)):
+            if block is not None:
+                out[key] = {k: v for k, v in block.items() if not k.startswith("_")}
+        return json_value(out)
 
 
 def zpk_dict(K: control.LTI) -> dict[str, Any]:
@@ -221,13 +226,13 @@ def _loop_json(d: LoopDesign) -> dict[str, Any]:
                 "prefilter": {
                     "continuous": zpk_dict(d.prefilter),
                     "sos": d.prefilter_sos.tolist(),
-                    **_jsonable(d.prefilter_info),
+                    **d.prefilter_info,
                 }
             }
             if d.prefilter is not None and d.prefilter_sos is not None
             else {}
         ),
-        "weights": _jsonable(d.weights.params),
+        "weights": d.weights.params,
         "simplification": d.simplification.summary() | _simplification_effect(d),
         "full_order": int(d.synthesis.controller.nstates),
         "timings_s": d.synthesis.timings,
@@ -249,18 +254,6 @@ def _simplification_effect(d: LoopDesign) -> dict[str, Any]:
         "zeta_min_full": full.zeta_min,
         "zeta_min_simplified": simp.zeta_min,
     }
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
 
 
 def _weights(

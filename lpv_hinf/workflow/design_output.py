@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -14,6 +11,7 @@ import control
 
 from ..analysis.loops import position_loop, velocity_loop
 from ..analysis.plots import continuous_style, discrete_style, plot_bode, plot_responses, plot_weights
+from ..jsonfile import write_json
 from ..model.axis import axis_ss
 from .design import ROBUSTNESS_INERTIA_FACTOR, AxisDesign, position_plant_tf
 
@@ -23,38 +21,7 @@ __all__ = [
     "write_design",
     "write_design_figures",
     "summary_text",
-    "write_json_atomic",
 ]
-
-
-def write_json_atomic(path: Path, doc: Any) -> None:
-    """Write JSON through a temporary file and rename, so a crash never leaves half a file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(doc, f, indent=1, allow_nan=False)
-            f.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _clean(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items() if not str(k).startswith("_")}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if hasattr(x, "item") and not isinstance(x, (str, bytes)):
-        try:
-            return _clean(x.item())
-        except (ValueError, AttributeError):
-            return x
-    return x
 
 
 def write_design(d: AxisDesign, out: Path) -> dict[str, Path]:
@@ -62,9 +29,7 @@ def write_design(d: AxisDesign, out: Path) -> dict[str, Path]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths: dict[str, Path] = {}
-    doc = _clean(d.to_json())
-    paths["json"] = out / "design.json"
-    write_json_atomic(paths["json"], doc)
+    paths["json"] = write_json(out / "design.json", d.to_json())
     paths.update(write_design_figures(d, out))
     (out / "summary.txt").write_text(summary_text(d) + "\n", encoding="utf-8")
     paths["summary"] = out / "summary.txt"

@@ -44,6 +44,7 @@ import numpy as np
 
 from .. import __version__
 from ..errors import GridFileError, LpvHinfError
+from ..jsonfile import json_number, json_text, json_value, read_json, write_json
 from ..model.axis import AxisParameters, anti_resonance
 from .gridfile import GridFile, grid_points
 
@@ -99,16 +100,19 @@ class PointResult:
     position_prefilter_zpk: dict[str, Any] | None = None
 
     def to_json(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        d["index"] = list(self.index)
-        d["scalars"] = {k: (v if v is None or math.isfinite(v) else None) for k, v in self.scalars.items()}
-        return d
+        """The point as JSON values (:mod:`lpv_hinf.jsonfile`); :meth:`from_json` reads it back exactly."""
+        return json_value(dataclasses.asdict(self))
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> PointResult:
         d = dict(d)
         d["index"] = tuple(d["index"])
-        d["scalars"] = {k: (math.nan if v is None else float(v)) for k, v in d.get("scalars", {}).items()}
+        d["scalars"] = {k: json_number(v) for k, v in d.get("scalars", {}).items()}
+        if d.get("failed_checks") is not None:
+            d["failed_checks"] = [
+                c | {"value": json_number(c["value"]), "limit": json_number(c["limit"])}
+                for c in d["failed_checks"]
+            ]
         return cls(**d)
 
 
@@ -308,41 +312,32 @@ def _ckpt_name(index: tuple[int, ...]) -> str:
     return "point_" + "_".join(str(i) for i in index) + ".json"
 
 
-def _write_atomic(path: Path, doc: Any) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w", encoding="utf-8") as f:
-        json.dump(doc, f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
 def _open_checkpoint(ckpt: Path, fingerprint: str, resume: bool) -> dict[tuple[int, ...], PointResult]:
     manifest = ckpt / "manifest.json"
     done: dict[tuple[int, ...], PointResult] = {}
     if ckpt.exists() and resume:
         try:
-            man = json.loads(manifest.read_text())
-        except (OSError, json.JSONDecodeError):
+            man = read_json(manifest, "checkpoint manifest")
+        except LpvHinfError:
             raise GridFileError(
                 f"{ckpt}: checkpoint has no readable manifest; delete it or run without --resume"
             ) from None
-        if man.get("fingerprint") != fingerprint:
+        if not isinstance(man, dict) or man.get("fingerprint") != fingerprint:
             raise GridFileError(
                 f"{ckpt}: checkpoint was made for a different grid file, options or package version; "
                 "delete it or run without --resume"
             )
         for p in ckpt.glob("point_*.json"):
             try:
-                r = PointResult.from_json(json.loads(p.read_text()))
-            except (OSError, json.JSONDecodeError, TypeError, KeyError):
+                r = PointResult.from_json(read_json(p, "checkpoint"))
+            except (LpvHinfError, TypeError, KeyError, ValueError):
                 continue  # a torn file from a kill: that point is simply redone
             done[r.index] = r
         return done
     ckpt.mkdir(parents=True, exist_ok=True)
     for p in ckpt.glob("point_*.json"):
         p.unlink()
-    _write_atomic(manifest, {"fingerprint": fingerprint, "created_by": f"lpv_hinf {__version__}"})
+    write_json(manifest, {"fingerprint": fingerprint, "created_by": f"lpv_hinf {__version__}"})
     return done
 
 
@@ -452,7 +447,7 @@ def run_family(
             r = fut.result()
             results[r.index] = r
             if checkpoint is not None:
-                _write_atomic(Path(checkpoint) / _ckpt_name(r.index), r.to_json())
+                write_json(Path(checkpoint) / _ckpt_name(r.index), r.to_json(), indent=None)
             if on_result is not None:
                 on_result(r)
             if bar is not None:
@@ -985,12 +980,12 @@ def build_table(
         "created_by": f"lpv_hinf {__version__}",
         "solver": grid.solver,
         "weights": grid.weights,
-        "specs": json.dumps(
+        "specs": json_text(
             grid.specs.as_dict() if grid.specs else "derived from each point's axis (docs/specs.md)"
         ),
         "grid_file": grid.source_text,
-        "options": json.dumps(dataclasses.asdict(options) if options is not None else {}, default=str),
-        "max_coefficient_jump": json.dumps(jumps),
+        "options": json_text(dataclasses.asdict(options) if options is not None else {}),
+        "max_coefficient_jump": json_text(jumps),
     }
     for k, v in (provenance_extra or {}).items():
         if k in provenance:

@@ -50,7 +50,6 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import dataclasses
-import json
 import math
 import sys
 import time
@@ -67,6 +66,7 @@ from .. import __version__
 from ..analysis.baseline import tune_position_p
 from ..analysis.loops import position_loop, velocity_loop
 from ..errors import InfeasibleError, LpvHinfError
+from ..jsonfile import json_text
 from ..lti.norms import is_stable
 from ..model.axis import AxisParameters, axis_ss
 from ..synthesis.polytopic import (
@@ -492,9 +492,9 @@ def build_polytopic_table(design: PolytopicDesign, *, workers: int = 2, progress
         "created_by": f"lpv_hinf {__version__}",
         "solver": grid.solver,
         "weights": grid.weights,
-        "specs": json.dumps(design.specs.as_dict()),
+        "specs": json_text(design.specs.as_dict()),
         "grid_file": grid.source_text,
-        "polytopic": json.dumps(
+        "polytopic": json_text(
             {
                 "gamma": gamma,
                 "gamma_opt": res.gamma_opt,
@@ -514,7 +514,6 @@ def build_polytopic_table(design: PolytopicDesign, *, workers: int = 2, progress
                 "guarantee": GUARANTEE,
                 "position_loop": f"{design.position_description}; no LPV guarantee",
             },
-            default=float,
         ),
     }
     table0 = ScheduleTable.polytopic(

@@ -42,7 +42,6 @@ Control 6 (1996) 983-998.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -51,6 +50,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import GridFileError, LpvHinfError
+from ..jsonfile import json_text
 from ..synthesis.gridded_plant import gridded_velocity_plant, inverse_inertia_basis
 from ..synthesis.hinf import SynthesisResult
 from ..synthesis.lpv_grid import LpvSynResult, constant_basis, lpv_synthesis
@@ -108,7 +108,7 @@ class RateBoundedDesign:
         r = self.result
         return {
             "velocity_synthesis": "rate-bounded gridded LPV (Wu et al. 1996); frozen controllers",
-            "rate_bounded": json.dumps(
+            "rate_bounded": json_text(
                 {
                     "gamma": r.gamma,
                     "gamma_opt": r.gamma_opt,

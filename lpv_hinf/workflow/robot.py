@@ -20,7 +20,6 @@ Layout of ``DIR`` after ``lpv-hinf robot ... -o DIR``::
 from __future__ import annotations
 
 import html
-import json
 import math
 import time
 from dataclasses import dataclass
@@ -28,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import LpvHinfError
+from ..jsonfile import read_json, write_json
 from ..model.urdf_workspace import JointWorkspace, Robot, load_robot, robot_workspace, write_workspace
 from ..tomlfile import toml_text
 
@@ -70,7 +70,7 @@ def _workspace(robot: Robot, out: Path, count: int | None) -> tuple[list[JointWo
             for ws, p in zip(wss, paths)
         ],
     }
-    (out / "workspace.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")
+    write_json(out / "workspace.json", doc)
     print(f"{'joint':<24} {'J_min':>10} {'J_max':>10} {'ratio':>7} {'|dJ/dt| bound':>14}  [kg m^2, kg m^2/s]")
     for ws in wss:
         print(f"{ws.joint:<24} {ws.min:>10.4g} {ws.max:>10.4g} {ws.ratio:>7.2f} {ws.rate_bound:>14.4g}")
@@ -151,10 +151,7 @@ def _newer(a: Path, b: Path) -> bool:
 
 
 def _read_verify(path: Path) -> dict[str, Any]:
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
-        raise LpvHinfError(f"{path}: cannot read the verification result ({exc})") from None
+    return read_json(path, "verification result")
 
 
 def run_robot(
@@ -232,7 +229,7 @@ def run_robot(
         "axes": [o.as_dict(out) for o in outcomes],
         "elapsed_s": time.perf_counter() - t0,
     }
-    (out / "robot.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")
+    write_json(out / "robot.json", doc)
     page = out / "index.html"
     page.write_text(robot_page(doc), encoding="utf-8")
     for a in doc["axes"]:

@@ -7,7 +7,6 @@ of a previous run of the same report directory), so neither of the two imports t
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import Any
@@ -15,6 +14,7 @@ from typing import Any
 from ..analysis.report import summary_text, write_report
 from ..analysis.verify import load_config, verify_table
 from ..errors import LpvHinfError
+from ..jsonfile import read_json, write_json
 
 __all__ = ["run_verify"]
 
@@ -55,8 +55,10 @@ def run_verify(
         cache = {}
         if cache_path.is_file():
             try:
-                cache = json.loads(cache_path.read_text())
-            except (OSError, json.JSONDecodeError):
+                cache = read_json(cache_path, "baseline cache")
+            except LpvHinfError:
+                cache = {}  # a damaged cache is only recomputed
+            if not isinstance(cache, dict):
                 cache = {}
     result = verify_table(
         table_path, refine=refine, config=cfg, quick=quick, baseline_cache=cache, executor=executor
@@ -65,6 +67,6 @@ def run_verify(
     if rdir is not None:
         paths = write_report(result, rdir)
         if cache:
-            (rdir / "baseline_cache.json").write_text(json.dumps(cache, indent=1))
+            write_json(rdir / "baseline_cache.json", cache)
         print(f"report: {paths['html']} (JSON {paths['json']}, {len(paths['figures'])} figures)")
     return 0 if result.passed else 1
