@@ -32,8 +32,6 @@ for _k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_k] = "1"
 
 import argparse  # noqa: E402
-import json  # noqa: E402
-import math  # noqa: E402
 import platform  # noqa: E402
 import statistics  # noqa: E402
 import sys  # noqa: E402
@@ -47,6 +45,7 @@ from lpv_hinf import __version__  # noqa: E402
 from lpv_hinf.analysis.goals import goal_checks, goals_met, metrics_from_dict, pi_goal_checks  # noqa: E402
 from lpv_hinf.analysis.targets import Check  # noqa: E402
 from lpv_hinf.errors import LpvHinfError  # noqa: E402
+from lpv_hinf.jsonfile import json_value, write_json  # noqa: E402
 from lpv_hinf.model.random_axis import axis_figures, random_axes  # noqa: E402
 from lpv_hinf.workflow.design import WEIGHT_FAMILIES, DesignOptions, design_axis  # noqa: E402
 
@@ -93,20 +92,14 @@ def _worst_misses(checks: list[Check]) -> list[dict[str, Any]]:
                 "goal": g,
                 "case": c.name.split("/")[1],
                 "cases_missed": n_cases,
-                "value": _num(c.value),
-                "limit": _num(c.limit),
+                "value": json_value(c.value),
+                "limit": json_value(c.limit),
                 "relation": c.relation,
-                "relative_miss": _num(-c.slack),
+                "relative_miss": json_value(-c.slack),
                 "note": c.note,
             }
         )
     return out
-
-
-def _num(x: float) -> float | str | None:
-    if isinstance(x, float) and not math.isfinite(x):
-        return None if math.isnan(x) else ("inf" if x > 0 else "-inf")
-    return x
 
 
 def run_axis(i: int, axis: Any, options: DesignOptions) -> dict[str, Any]:
@@ -328,7 +321,7 @@ def _document(args: argparse.Namespace, n: int, recs: list[dict[str, Any]], elap
 
 
 def _write(out: Path, doc: dict[str, Any]) -> None:
-    (out / "random_axes.json").write_text(json.dumps(_clean(doc), indent=1, allow_nan=False))
+    write_json(out / "random_axes.json", doc)
     (out / "random_axes.md").write_text(summary_md(doc))
 
 
@@ -352,18 +345,6 @@ def _git_commit() -> str | None:
         return out.stdout.strip() + ("-dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         return None
-
-
-def _clean(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if isinstance(x, float):
-        return _num(x)
-    if hasattr(x, "item"):
-        return _clean(x.item())
-    return x
 
 
 if __name__ == "__main__":

@@ -74,6 +74,7 @@ import numpy as np  # noqa: E402
 
 from lpv_hinf.analysis import metrics as metrics_mod  # noqa: E402
 from lpv_hinf.errors import LpvHinfError  # noqa: E402
+from lpv_hinf.jsonfile import write_json  # noqa: E402
 from lpv_hinf.lti.norms import hinf_norm, is_stable  # noqa: E402
 from lpv_hinf.model.axis import AxisParameters  # noqa: E402
 from lpv_hinf.synthesis import hinf as hinf_mod  # noqa: E402
@@ -143,24 +144,6 @@ def stats(times: list[float]) -> dict[str, Any]:
         "min_s": float(a.min()),
         "max_s": float(a.max()),
     }
-
-
-def jsonable(x: Any) -> Any:
-    """Plain JSON types (NaN and inf become None)."""
-    if isinstance(x, dict):
-        return {str(k): jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return jsonable(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        f = float(x)
-        return f if math.isfinite(f) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (np.bool_,)):
-        return bool(x)
-    return x
 
 
 def reason_of(exc: BaseException) -> str:
@@ -1805,7 +1788,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     res["duration_s"] = time.perf_counter() - T_START
     res["figures"] = [] if a.no_figures else section("figures", lambda: figures(res, out_dir))
-    (out_dir / "results.json").write_text(json.dumps(jsonable(res), indent=1))
+    write_json(out_dir / "results.json", res)
     (out_dir / "summary.md").write_text(summary_markdown(res))
     log(f"wrote {out_dir / 'results.json'}")
     for t in res["targets"]:
