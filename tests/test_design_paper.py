@@ -198,9 +198,14 @@ def test_design_json_follows_the_contract(paper_design):
 def test_pi_yardsticks_are_typed_and_give_the_design_json_blocks(paper_design):
     """The report and the CLI read the yardsticks' attributes; as_dict() is their design.json block
     (the layout of docs/metrics.md, "baseline_pi" / "baseline_robust_pi")."""
+    from lpv_hinf.jsonfile import json_value
+
     ref, rob = paper_design.baseline, paper_design.robust_baseline
     doc = paper_design.to_json()
-    assert doc["baseline_pi"] == ref.as_dict() and doc["baseline_robust_pi"] == rob.as_dict()
+    # to_json spells the non-finite numbers by the JSON convention (lpv_hinf.jsonfile)
+    assert doc["baseline_pi"] == json_value(ref.as_dict()) and doc["baseline_robust_pi"] == json_value(
+        rob.as_dict()
+    )
     v = doc["baseline_pi"]["velocity"]
     assert list(v) == ["kp", "ki", "continuous", "sos", "metrics", "setpoint_weighted", "tuning_cost"]
     assert (
@@ -212,7 +217,7 @@ def test_pi_yardsticks_are_typed_and_give_the_design_json_blocks(paper_design):
         ref.velocity.ki,
         ref.velocity.setpoint_weight,
     )
-    assert v["metrics"]["continuous"] == ref.velocity.metrics["continuous"].as_dict()
+    assert v["metrics"]["continuous"] == json_value(ref.velocity.metrics["continuous"].as_dict())
     assert doc["baseline_pi"]["position"]["kp"] == ref.position.kp
     assert doc["baseline_robust_pi"]["velocity"]["bounds"]["feasible"] is rob.velocity.bounds.feasible
     # the controllers are the objects the figures draw: C(s) = kp (s + ki) / s (s C -> kp ki), F(0) = 1

@@ -35,6 +35,7 @@ from ..analysis.loops import timebase
 from ..analysis.metrics import LoopMetrics, position_metrics, velocity_metrics
 from ..errors import LpvHinfError, SpecError, SynthesisError
 from ..implement.discrete import DEFAULT_SAMPLE_TIME, discretize, sos_ss
+from ..jsonfile import json_value
 from ..lti.pole_zero import zpk
 from ..model.axis import AxisParameters, anti_resonance, axis_ss
 from ..synthesis.hinf import SynthesisResult, synthesize
@@ -269,7 +270,12 @@ class AxisDesign:
     robust_baseline: PIYardstick | None = None
 
     def to_json(self) -> dict[str, Any]:
-        """The ``design.json`` document of docs/metrics.md (plus extra keys)."""
+        """The ``design.json`` document of docs/metrics.md (plus extra keys), as JSON values.
+
+        Non-finite numbers are spelled as in every JSON document of the package
+        (:mod:`lpv_hinf.jsonfile`): ``"inf"``/``"-inf"``, NaN as ``null``.  The PI yardsticks
+        are their :meth:`PIYardstick.as_dict` (their controller objects are not in the document).
+        """
         o = self.options
         out: dict[str, Any] = {
             "axis": self.axis.as_dict(include_limits=True),
@@ -286,7 +292,7 @@ class AxisDesign:
             out["baseline_pi"] = self.baseline.as_dict()
         if self.robust_baseline is not None:
             out["baseline_robust_pi"] = self.robust_baseline.as_dict()
-        return out
+        return json_value(out)
 
 
 def zpk_dict(K: control.LTI) -> dict[str, Any]:
@@ -316,13 +322,13 @@ def _loop_json(d: LoopDesign) -> dict[str, Any]:
                 "prefilter": {
                     "continuous": zpk_dict(d.prefilter),
                     "sos": d.prefilter_sos.tolist(),
-                    **_jsonable(d.prefilter_info),
+                    **d.prefilter_info,
                 }
             }
             if d.prefilter is not None and d.prefilter_sos is not None
             else {}
         ),
-        "weights": _jsonable(d.weights.params),
+        "weights": d.weights.params,
         "simplification": d.simplification.summary() | _simplification_effect(d),
         "full_order": int(d.synthesis.controller.nstates),
         "timings_s": d.synthesis.timings,
@@ -344,18 +350,6 @@ def _simplification_effect(d: LoopDesign) -> dict[str, Any]:
         "zeta_min_full": full.zeta_min,
         "zeta_min_simplified": simp.zeta_min,
     }
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
 
 
 def _weights(
