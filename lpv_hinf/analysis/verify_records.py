@@ -7,7 +7,8 @@ re-check, the delay check, the uncertainty box, the PI yardsticks), a mesh point
 comparison with a PI yardstick (:class:`Comparison`) and the per-check summary
 (:class:`CheckSummary`).  The report reads their attributes; each record's ``as_dict()``
 is its object in ``verify.json`` (docs/verification.md), with the numbers as they are
-(non-finite ones included: the JSON writer of the run turns them into ``"inf"`` / null).
+(non-finite ones included: :meth:`~lpv_hinf.analysis.verify.VerifyResult.to_json` spells them
+``"inf"`` / null with :func:`lpv_hinf.jsonfile.json_value`).
 
 Every record is a plain dataclass of numbers, strings, arrays and other records, so the
 work units of a parallel run (:mod:`lpv_hinf.analysis.parallel`) return them through
