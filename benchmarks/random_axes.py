@@ -42,7 +42,7 @@ from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
 from lpv_hinf import __version__  # noqa: E402
-from lpv_hinf.analysis.goals import goal_checks, goals_met, metrics_from_dict, pi_goal_checks  # noqa: E402
+from lpv_hinf.analysis.goals import goal_checks, goals_met, pi_goal_checks  # noqa: E402
 from lpv_hinf.analysis.targets import Check  # noqa: E402
 from lpv_hinf.errors import LpvHinfError  # noqa: E402
 from lpv_hinf.jsonfile import json_value, write_json  # noqa: E402
@@ -62,13 +62,9 @@ PI_VELOCITY_GOALS = (
 )
 
 
-def _metrics(block: dict[str, Any]) -> dict[str, Any]:
-    return {case: metrics_from_dict(m) for case, m in block.items()}
-
-
 def _goal(c: Check) -> str:
     """The goal of a check without its scope and case (``velocity/zeta_min``)."""
-    return "/".join(c.name.split("/")[2:])
+    return f"{c.loop}/{c.metric}"
 
 
 def _velocity_subset(checks: list[Check]) -> list[Check]:
@@ -90,7 +86,7 @@ def _worst_misses(checks: list[Check]) -> list[dict[str, Any]]:
         out.append(
             {
                 "goal": g,
-                "case": c.name.split("/")[1],
+                "case": c.case,
                 "cases_missed": n_cases,
                 "value": json_value(c.value),
                 "limit": json_value(c.limit),
@@ -123,9 +119,9 @@ def run_axis(i: int, axis: Any, options: DesignOptions) -> dict[str, Any]:
     rec["elapsed_s"] = time.perf_counter() - t0
     rec["status"] = "designed"
     f_ar = fig["f_ar"]
-    base = d.baseline or {}
-    ref_v = _metrics(base["velocity"]["metrics"]) if base else {}
-    rob_v = _metrics(d.robust_baseline["velocity"]["metrics"]) if d.robust_baseline else None
+    base = d.baseline
+    ref_v = base.velocity.metrics if base is not None else {}
+    rob_v = d.robust_baseline.velocity.metrics if d.robust_baseline is not None else None
     checks = goal_checks(d.velocity.metrics, d.position.metrics, ref_v, rob_v, f_ar)
     rec["goals_met"] = goals_met(checks)
     rec["velocity_goals_met"] = goals_met(_velocity_subset(checks))
@@ -133,13 +129,12 @@ def run_axis(i: int, axis: Any, options: DesignOptions) -> dict[str, Any]:
     rec["checks"] = [c.as_dict() for c in checks]
     # the PI yardsticks on the goals that do not refer to a PI
     pis: dict[str, tuple[dict[str, Any], dict[str, Any] | None]] = {}
-    if base:
-        pis["reference PI"] = (ref_v, _metrics(base["position"]["metrics"]))
-        pis["reference PI, b-weighted"] = (_metrics(base["velocity"]["setpoint_weighted"]["metrics"]), None)
-    if d.robust_baseline:
-        rv = d.robust_baseline["velocity"]
+    if base is not None:
+        pis["reference PI"] = (ref_v, base.position.metrics)
+        pis["reference PI, b-weighted"] = (base.velocity.weighted_metrics, None)
+    if d.robust_baseline is not None:
         pis["robust PI"] = (rob_v, None)
-        pis["robust PI, b-weighted"] = (_metrics(rv["setpoint_weighted"]["metrics"]), None)
+        pis["robust PI, b-weighted"] = (d.robust_baseline.velocity.weighted_metrics, None)
     pi_rec = {}
     for name, (vm, pm) in pis.items():
         pc = pi_goal_checks(vm, f_ar, position=pm)

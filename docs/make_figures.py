@@ -58,16 +58,16 @@ def main() -> None:
     paper = design_velocity(ax, options=DesignOptions(zero_preserving=paper_zero_preserving_choices()))
     full = design_axis(ax, options=DesignOptions())
     ours = full.velocity
-    pi = full.baseline["_controllers"]["velocity"]
-    rpi = full.robust_baseline["_controllers"]
+    pi = full.baseline.velocity.controller
+    rpi = full.robust_baseline.velocity
     for name, d in (("standard", std), ("paper_zero_preserving", paper), ("zero_preserving", ours)):
         numbers[name] = {k: summary(v) for k, v in d.metrics.items()}
         numbers[name]["gamma_opt"] = d.synthesis.gamma_opt
         numbers[name]["gamma"] = d.synthesis.gamma
-    numbers["pi"] = full.baseline["velocity"]["metrics"]
-    numbers["pi"]["kp"] = full.baseline["velocity"]["kp"]
-    numbers["pi"]["ki"] = full.baseline["velocity"]["ki"]
-    numbers["robust_pi"] = full.robust_baseline["velocity"]
+    numbers["pi"] = {k: m.as_dict() for k, m in full.baseline.velocity.metrics.items()}
+    numbers["pi"]["kp"] = full.baseline.velocity.kp
+    numbers["pi"]["ki"] = full.baseline.velocity.ki
+    numbers["robust_pi"] = full.robust_baseline.velocity.as_dict()
     numbers["position"] = {k: summary(v) for k, v in full.position.metrics.items()}
 
     def curves(a, *designs):
@@ -77,15 +77,15 @@ def main() -> None:
             for lab in (d[0],)
         ]
 
-    b = full.robust_baseline["velocity"]["setpoint_weighted"]["b"]
+    b = full.robust_baseline.velocity.setpoint_weight
     sets = {
         "standard": [("standard H-inf", std.continuous, "C3")],
         "paper": [("zero-preserving (paper)", paper.continuous, "C1")],
         "ours": [
             ("H-inf: zero-preserving + disturbance channel", ours.continuous, "C0"),
             ("reference-tuned PI", pi, "C7"),
-            ("robust PI", rpi["velocity"], "C1"),
-            (f"robust PI, setpoint weight b = {b:.2f}", rpi["velocity"], "C2", rpi["prefilter"]),
+            ("robust PI", rpi.controller, "C1"),
+            (f"robust PI, setpoint weight b = {b:.2f}", rpi.controller, "C2", rpi.setpoint_prefilter),
         ],
     }
     for key, ds in sets.items():
