@@ -13,7 +13,7 @@ import pytest
 import scipy.linalg as la
 from conftest import REPO, external_case, ss_of
 
-from lpv_hinf.synthesis import lmi
+from lpv_hinf.synthesis import lmi, sdp
 from lpv_hinf.synthesis.genplant import partition
 from lpv_hinf.synthesis.riccati import hinfsyn_riccati
 from lpv_hinf.synthesis.scaling import scale_plant
@@ -64,6 +64,17 @@ def test_axis_position_plant_optimum_within_0_1_percent_of_riccati():
     P, ny, nu = _axis_position_plant()
     ric = hinfsyn_riccati(P, ny, nu, rtol=1e-7).gamma
     g, _ = lmi.lmi_gamma(P, ny, nu)
+    assert abs(g / ric - 1.0) <= 1e-3
+
+
+def test_axis_position_plant_normalized_solve_ends_optimal():
+    # issue 14: the solve that gives the optimum must end with status optimal (Clarabel "Solved"),
+    # not optimal_inaccurate, and stay within 0.1 % of the checked Riccati bisection
+    P, ny, nu = _axis_position_plant()
+    ric = hinfsyn_riccati(P, ny, nu, rtol=1e-7).gamma
+    with sdp.record() as log:
+        g, _ = lmi.lmi_gamma(P, ny, nu)
+    assert [r.status for r in log] == ["optimal", "optimal"]  # coarse, then normalized: no fallback
     assert abs(g / ric - 1.0) <= 1e-3
 
 

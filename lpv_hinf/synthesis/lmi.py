@@ -1117,6 +1117,30 @@ _MARGIN_TOL = 1e-7
 #: 1e-2 saves 3-5 more there but costs up to 15 more in the normalized solve.
 _COARSE_CLARABEL = {"tol_gap_abs": 1e-3, "tol_gap_rel": 1e-3, "tol_feas": 1e-4}
 
+#: Clarabel settings of the normalized stage-1 solve (the optimum).  Near the optimum of
+#: the axis plants one of ``R, S`` grows without bound (the infimum is approached, not
+#: attained: in normalized variables ``S~`` ends 10^2-10^3 times the coarse point's), so
+#: Clarabel's residuals, relative to ``||x|| + ||s||``, stall above its default 1e-8 and the
+#: solve ended "AlmostSolved" (``optimal_inaccurate``) on every axis plant.  A duality gap of
+#: 1e-5 and feasibility of 1e-6 are what the 0.1 % goal needs; steps to 95 % of the cone
+#: boundary instead of 99 % keep the iterates central enough that the dual residual does not
+#: stall (paper [0, 0] velocity: 1.8e-6 with 0.99).  Measured (benchmarks/lmi_accuracy.py):
+#: status optimal on all 18 axis plants in 12-23 iterations instead of 13-32.
+_NORMALIZED_CLARABEL: dict[str, float] = {
+    "tol_gap_abs": 1e-5,
+    "tol_gap_rel": 1e-5,
+    "tol_feas": 1e-6,
+    "max_step_fraction": 0.95,
+}
+
+#: Relative violation of the stage-1 LMIs accepted for the normalized solve's ``(R, S)``
+#: (:func:`_stage1_margin`), in keeping with its feasibility tolerance of 1e-6 (the residuals
+#: are relative to the large ``S~``): on 80 random plants the violations reached 3e-6, and
+#: with the stricter :data:`_MARGIN_TOL` 54 of 80 normalized solves were discarded for the
+#: previous route (two more solves) although their levels were within 5e-4 of the Riccati
+#: optimum.
+_NORMALIZED_MARGIN_TOL = 1e-5
+
 
 def _projected(
     Ms, sc, M0, n, solver, options, eps, bound, rebalance, timings, polish=False, normalize=True, extra=None
@@ -1191,10 +1215,12 @@ def _projected(
             except la.LinAlgError:
                 T2 = None
             if T2 is not None and all(np.all(np.isfinite(x)) for x in (T2, T1n, T2n)):
-                second = once(Ms, bound, norm=(T2, T1n, T2n, first[0], sig))
+                second = once(
+                    Ms, bound, opts={**options, **_NORMALIZED_CLARABEL}, norm=(T2, T1n, T2n, first[0], sig)
+                )
         if second is not None:
             Ms2, sc2 = scale_plant(M0, T=sc.T @ T2, w0=sc.w0)
-            if _stage1_margin(Ms2, second[1], second[2], second[0]) < -_MARGIN_TOL:
+            if _stage1_margin(Ms2, second[1], second[2], second[0]) < -_NORMALIZED_MARGIN_TOL:
                 second = None  # not a solution to working precision (e.g. stalled below the optimum)
             else:
                 found.append((*second, Ms2, sc2))
@@ -1221,7 +1247,8 @@ def _projected(
     # plants, and below it on the axis plants).  Keep the smallest level whose (R, S)
     # satisfies the LMIs to working precision; later solves win ties (better conditioned).
     # When neither does, the last solve is kept (the behaviour without this comparison).
-    ok = [f for f in found if _stage1_margin(f[3], f[1], f[2], f[0]) >= -_MARGIN_TOL]
+    tol = _NORMALIZED_MARGIN_TOL if normalize else _MARGIN_TOL  # normalize: found is that one solve
+    ok = [f for f in found if _stage1_margin(f[3], f[1], f[2], f[0]) >= -tol]
     best = min(ok, key=lambda f: f[0] * (1.0 - 1e-9 * found.index(f))) if ok else found[-1]
     if polish and solver != "CVXOPT" and "CVXOPT" in installed_solvers():
         polished = once(best[3], bound, "CVXOPT", dict(SOLVER_OPTIONS["CVXOPT"]))
