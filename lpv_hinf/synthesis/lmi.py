@@ -1124,13 +1124,20 @@ _COARSE_CLARABEL = {"tol_gap_abs": 1e-3, "tol_gap_rel": 1e-3, "tol_feas": 1e-4}
 #: solve ended "AlmostSolved" (``optimal_inaccurate``) on every axis plant.  A duality gap of
 #: 1e-5 and feasibility of 1e-6 are what the 0.1 % goal needs; steps to 95 % of the cone
 #: boundary instead of 99 % keep the iterates central enough that the dual residual does not
-#: stall (paper [0, 0] velocity: 1.8e-6 with 0.99).  Measured (benchmarks/lmi_accuracy.py):
-#: status optimal on all 18 axis plants in 12-23 iterations instead of 13-32.
+#: stall (paper [0, 0] velocity: 1.8e-6 with 0.99).  The data are already scaled (unit
+#: diagonal, :func:`_normalized_data`), so Clarabel's own equilibration is held to factors
+#: 0.1-10 (default 1e-4-1e4): on the schedule's velocity plants (``D12 = 1e-3``) the full
+#: equilibration ended in a NumericalError (stiff axis [4, 3], [8, 6]) or inaccurate, and
+#: without any, the 19-state stiff [8, 6] position plant stalled 0.43 % above the optimum.
+#: Measured (benchmarks/lmi_accuracy.py and the schedule's plants): status optimal on all
+#: 36 axis plants, 10-24 iterations instead of 13-32.
 _NORMALIZED_CLARABEL: dict[str, float] = {
     "tol_gap_abs": 1e-5,
     "tol_gap_rel": 1e-5,
     "tol_feas": 1e-6,
     "max_step_fraction": 0.95,
+    "equilibrate_min_scaling": 0.1,
+    "equilibrate_max_scaling": 10.0,
 }
 
 #: Relative violation of the stage-1 LMIs accepted for the normalized solve's ``(R, S)``
