@@ -8,7 +8,9 @@ Usage::
 For three grid points (first, middle, last) of ``grids/paper_axis.toml``,
 ``grids/stiff_axis.toml`` and ``grids/arm6_axis1.toml`` it builds the velocity and
 position generalized plants exactly as the design workflow does (``benchmarks/run.py``'s
-``loop_plants``, after ``minreal``) and reports:
+``loop_plants``, after ``minreal``), once with the design defaults (``design``) and once
+with the options a schedule run uses for that grid file (``schedule``,
+``family_options``: other weights, so other plants), and reports:
 
 * ``riccati``: :func:`lpv_hinf.synthesis.riccati.hinfsyn_riccati` (SB10FD bisection to
   1e-7; a level is accepted when SB10FD's controller stabilises the plant and its
@@ -17,9 +19,10 @@ position generalized plants exactly as the design workflow does (``benchmarks/ru
   at the levels ``riccati (1 + k 1e-4)``, ``k = -30 .. 0`` -- an upper bound on the optimum
   proved by a controller.  Where SB10FD's controller has a norm pinned at its level, the
   bisection rejects levels by rounding and ``achieved`` lies below ``riccati``;
-* ``lmi_gamma`` by the route before the normalized variables (``normalize=False``) and by
-  the default: ``gamma_opt / riccati - 1``, the Clarabel statuses and iterations of its
-  stage-1 solves, wall time.
+* ``lmi_gamma`` with the normalized solve's settings before issue 14's accuracy work
+  (Clarabel's default tolerances, ``(R, S)`` accepted at a relative LMI violation of 1e-7:
+  ``before``, see :func:`route`) and with the defaults (``after``): ``gamma_opt / riccati - 1``,
+  the Clarabel statuses and iterations of its stage-1 solves, wall time.
 
 Writes ``DIR/lmi_accuracy.json`` and prints a Markdown table.
 """
@@ -32,10 +35,13 @@ for _k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_k] = "1"
 
 import argparse  # noqa: E402
+import contextlib  # noqa: E402
+import itertools  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
+from collections.abc import Iterator  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import control  # noqa: E402
@@ -49,11 +55,26 @@ from lpv_hinf.lti.norms import hinf_norm, is_stable  # noqa: E402
 from lpv_hinf.synthesis import lmi, sdp  # noqa: E402
 from lpv_hinf.synthesis.hinf import minimal_plant  # noqa: E402
 from lpv_hinf.synthesis.riccati import hinfsyn_riccati, riccati_violations  # noqa: E402
+from lpv_hinf.workflow.family import family_options  # noqa: E402
 from lpv_hinf.workflow.gridfile import grid_points, load_grid_file  # noqa: E402
 
 warnings.filterwarnings("ignore")
 
-ROUTES = {"before": {"normalize": False}, "after": {"normalize": True}}
+ROUTES = ("before", "after")
+
+#: The normalized solve's settings before issue 14's accuracy work (commit bff86c6): Clarabel's
+#: default tolerances, the normalized (R, S) accepted at the general 1e-7 LMI violation.
+PREVIOUS = {"_NORMALIZED_CLARABEL": {}, "_NORMALIZED_MARGIN_TOL": lmi._MARGIN_TOL}
+
+
+@contextlib.contextmanager
+def route(name: str) -> Iterator[None]:
+    """``lmi`` as it is (``after``) or with the :data:`PREVIOUS` settings (``before``)."""
+    with contextlib.ExitStack() as stack:
+        if name == "before":
+            for attr, value in PREVIOUS.items():
+                stack.enter_context(run.patched(lmi, attr, value))
+        yield
 
 
 def achieved_norm(P: control.StateSpace, ny: int, nu: int, ref: float) -> float:
@@ -83,23 +104,30 @@ def main(argv: list[str] | None = None) -> int:
         grid = load_grid_file(run.ROOT / "grids" / f"{gname}.toml")
         pts = dict(grid_points(grid))
         keys = sorted(pts)
-        for idx in (keys[0], keys[len(keys) // 2], keys[-1]):
-            gps, why = run.loop_plants(pts[idx], run.DesignOptions())
+        for idx, (oname, opts) in itertools.product(
+            (keys[0], keys[len(keys) // 2], keys[-1]),
+            (("design", run.DesignOptions()), ("schedule", family_options(grid))),
+        ):
+            gps, why = run.loop_plants(pts[idx], opts)
             if why:
-                rows.append({"case": f"{gname}{list(idx)}", "failure": why})
+                rows.append({"case": f"{gname}{list(idx)} ({oname})", "failure": why})
             for loop, gp in zip(("velocity", "position"), gps):
                 P = minimal_plant(gp.sys)
                 if riccati_violations(P, gp.ny, gp.nu):
                     continue
                 ref = hinfsyn_riccati(P, gp.ny, gp.nu, rtol=1e-7).gamma
-                row = {"case": f"{gname}{list(idx)} {loop}", "order": int(P.nstates), "riccati": ref}
+                row = {
+                    "case": f"{gname}{list(idx)} {loop} ({oname})",
+                    "order": int(P.nstates),
+                    "riccati": ref,
+                }
                 row["achieved"] = achieved_norm(P, gp.ny, gp.nu, ref)
-                for route, kw in ROUTES.items():
-                    with sdp.record() as log:
+                for name in ROUTES:
+                    with route(name), sdp.record() as log:
                         t0 = time.perf_counter()
-                        g, _ = lmi.lmi_gamma(P, gp.ny, gp.nu, **kw)
+                        g, _ = lmi.lmi_gamma(P, gp.ny, gp.nu)
                         dt = time.perf_counter() - t0
-                    row[route] = {
+                    row[name] = {
                         "gamma_opt": g,
                         "rel_dev": float(g / ref - 1.0),
                         "time": dt,

@@ -5,20 +5,21 @@ Usage::
 
     python benchmarks/lmi_speed.py [--repeats N] [--out DIR]
 
-"before" is the stage-1 route of main before the normalized variables
-(``normalize=False``: a full-tolerance first solve, then the same problem in the coordinates
-where ``R = S`` is diagonal); "after" ``normalize=True`` (a coarse first solve, then one solve
-in normalized variables: the default of ``lmi_gamma``, an option of ``hinfsyn_lmi``).
-Both run interleaved in this process, ``N`` times each (medians).
+Both routes use the normalized stage 1 (a coarse first solve, then one solve in normalized
+variables: the default of ``lmi_gamma``, ``normalize=True`` of ``hinfsyn_lmi``). "before" has
+the normalized solve's settings before issue 14's accuracy work (Clarabel's default
+tolerances, ending ``optimal_inaccurate``; see ``lmi_accuracy.route``), "after" the current
+ones.  Both run interleaved in this process, ``N`` times each (medians).
 
 1. Grid points (first, centre, last of ``grids/paper_axis.toml``): ``design_point`` as a
-   schedule worker runs it (warm: one untimed call first), with ``lmi_gamma`` switched
-   between the two routes; the checked SB10FD bisection (``hinfsyn_riccati``, ``rtol=1e-6``
-   as ``synthesize`` calls it) of the same two plants; ``gamma_opt`` of both loops.
+   schedule worker runs it (warm: one untimed call first), with the two settings; the
+   checked SB10FD bisection (``hinfsyn_riccati``, ``rtol=1e-6`` as ``synthesize`` calls it)
+   of the same two plants; ``gamma_opt`` of both loops.
 2. ``lmi_gamma`` on the velocity and position plants of those points: wall time, Clarabel
    iterations and solver time per stage-1 solve, KKT size of the solves.
-3. ``hinfsyn_lmi`` (defaults otherwise) with ``normalize=False`` / ``True`` on the same
-   plants and the published cases of ``tests/data/external``.
+3. ``hinfsyn_lmi(normalize=True)`` (defaults otherwise; its default ``normalize=False`` does
+   not use the settings compared) on the same plants and the published cases of
+   ``tests/data/external``.
 
 The machine may be shared: read the ratios (same run), not the absolute times.
 """
@@ -31,7 +32,6 @@ for _k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_k] = "1"
 
 import argparse  # noqa: E402
-import functools  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -43,6 +43,7 @@ import control  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import lmi_accuracy  # noqa: E402  (ROUTES, route: the settings compared)
 import run  # noqa: E402  (loop_plants, point_job, patched: the workflow's plants and jobs)
 
 from lpv_hinf.errors import LpvHinfError  # noqa: E402
@@ -55,7 +56,8 @@ from lpv_hinf.workflow.gridfile import grid_points, load_grid_file  # noqa: E402
 
 warnings.filterwarnings("ignore")
 
-ROUTES = {"before": {"normalize": False}, "after": {"normalize": True}}
+ROUTES = lmi_accuracy.ROUTES
+route = lmi_accuracy.route
 
 
 def _solve_rows(log) -> list[dict[str, Any]]:
@@ -103,11 +105,12 @@ def grid_rows(repeats: int) -> tuple[list[dict], list[tuple[str, control.StateSp
         inside: dict[str, list[list[float]]] = {r: [] for r in ROUTES}
         ric: list[float] = []
         for k in range(repeats + 1):  # the first round warms up (imports, compiled problems)
-            for route, kw in ROUTES.items():
+            for name in ROUTES:
                 spent = {"lmi_gamma": 0.0, "riccati": 0.0}
-                timed_lmi = _timed(functools.partial(lmi.lmi_gamma, **kw), spent, "lmi_gamma")
+                timed_lmi = _timed(lmi.lmi_gamma, spent, "lmi_gamma")
                 timed_ric = _timed(hinf_mod.hinfsyn_riccati, spent, "riccati")
                 with (
+                    route(name),
                     run.patched(hinf_mod, "lmi_gamma", timed_lmi),
                     run.patched(hinf_mod, "hinfsyn_riccati", timed_ric),
                 ):
@@ -115,21 +118,21 @@ def grid_rows(repeats: int) -> tuple[list[dict], list[tuple[str, control.StateSp
                     res = design_point(job)
                     dt = time.perf_counter() - t0
                 if k:
-                    times[route].append(dt)
-                    inside[route].append([spent["lmi_gamma"], spent["riccati"]])
-                row[f"{route} ok"] = res.ok
+                    times[name].append(dt)
+                    inside[name].append([spent["lmi_gamma"], spent["riccati"]])
+                row[f"{name} ok"] = res.ok
                 for loop in ("velocity", "position"):
-                    row[f"{route} {loop} gamma_opt"] = res.scalars.get(f"{loop}/gamma_opt")
+                    row[f"{name} {loop} gamma_opt"] = res.scalars.get(f"{loop}/gamma_opt")
             t0 = time.perf_counter()
             for _, P, ny, nu in Ps:
                 hinfsyn_riccati(P, ny, nu, rtol=1e-6)
             if k:
                 ric.append(time.perf_counter() - t0)
-        for route in ROUTES:
-            row[route] = float(np.median(times[route]))
-            lm, rc = np.median(np.array(inside[route]), axis=0)
-            row[f"{route} in lmi_gamma"] = float(lm)
-            row[f"{route} in riccati cross-check"] = float(rc)
+        for name in ROUTES:
+            row[name] = float(np.median(times[name]))
+            lm, rc = np.median(np.array(inside[name]), axis=0)
+            row[f"{name} in lmi_gamma"] = float(lm)
+            row[f"{name} in riccati cross-check"] = float(rc)
         row["riccati both loops"] = float(np.median(ric))
         rows.append(row)
         print(
@@ -145,19 +148,19 @@ def lmi_gamma_rows(plants, repeats: int) -> list[dict]:
     for name, P, ny, nu in plants:
         row: dict[str, Any] = {"plant": name, "order": int(P.nstates)}
         ref = None if riccati_violations(P, ny, nu) else hinfsyn_riccati(P, ny, nu, rtol=1e-7).gamma
-        for route, kw in ROUTES.items():
+        for name in ROUTES:
             times = []
             for _ in range(repeats):
-                with sdp.record() as log:
+                with route(name), sdp.record() as log:
                     t0 = time.perf_counter()
-                    g, _ = lmi.lmi_gamma(P, ny, nu, **kw)
+                    g, _ = lmi.lmi_gamma(P, ny, nu)
                     times.append(time.perf_counter() - t0)
-            row[route] = float(np.median(times))
-            row[f"{route} solves"] = _solve_rows(log)
-            row[f"{route} rel_dev"] = None if ref is None else float(g / ref - 1.0)
-            with sdp.record(problem_data=True) as log:
-                lmi.lmi_gamma(P, ny, nu, **kw)  # untimed: the KKT size of each solve
-            row[f"{route} kkt"] = [r.get("kkt") for r in _solve_rows(log)]
+            row[name] = float(np.median(times))
+            row[f"{name} solves"] = _solve_rows(log)
+            row[f"{name} rel_dev"] = None if ref is None else float(g / ref - 1.0)
+            with route(name), sdp.record(problem_data=True) as log:
+                lmi.lmi_gamma(P, ny, nu)  # untimed: the KKT size of each solve
+            row[f"{name} kkt"] = [r.get("kkt") for r in _solve_rows(log)]
         rows.append(row)
         print(name, row["before"], row["after"], row["before rel_dev"], row["after rel_dev"], flush=True)
     return rows
@@ -178,19 +181,20 @@ def hinfsyn_rows(plants, repeats: int) -> list[dict]:
     rows = []
     for name, P, ny, nu in cases:
         row: dict[str, Any] = {"plant": name, "order": int(P.nstates)}
-        for route, kw in ROUTES.items():
+        for name in ROUTES:
             times, status = [], "ok"
             for _ in range(repeats):
                 t0 = time.perf_counter()
                 try:
-                    r = hinfsyn_lmi_call(P, ny, nu, kw)
-                    row[f"{route} gamma_opt"] = r.gamma_opt
-                    row[f"{route} max_controller_pole"] = r.info["max_controller_pole"]
+                    with route(name):
+                        r = lmi.hinfsyn_lmi(P, ny, nu, normalize=True)
+                    row[f"{name} gamma_opt"] = r.gamma_opt
+                    row[f"{name} max_controller_pole"] = r.info["max_controller_pole"]
                 except LpvHinfError as exc:
                     status = f"raised: {exc}"
                 times.append(time.perf_counter() - t0)
-            row[route] = float(np.median(times))
-            row[f"{route} status"] = status
+            row[name] = float(np.median(times))
+            row[f"{name} status"] = status
         if not riccati_violations(P, ny, nu):
             times = []
             for _ in range(repeats):
@@ -201,10 +205,6 @@ def hinfsyn_rows(plants, repeats: int) -> list[dict]:
         rows.append(row)
         print(name, {k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}, flush=True)
     return rows
-
-
-def hinfsyn_lmi_call(P, ny, nu, kw):
-    return lmi.hinfsyn_lmi(P, ny, nu, **kw)
 
 
 def _iters(solves: list[dict]) -> str:
@@ -253,7 +253,7 @@ def markdown(grid: list[dict], gam: list[dict], hs: list[dict]) -> str:
         )
     L += [
         "",
-        "## hinfsyn_lmi (defaults otherwise)",
+        "## hinfsyn_lmi(normalize=True) (defaults otherwise)",
         "",
         "| plant | order | before [s] | after [s] | after / before | after / Riccati bisection | "
         "largest controller pole before, after [rad/s] |",
