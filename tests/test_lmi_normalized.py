@@ -78,6 +78,19 @@ def test_axis_position_plant_normalized_solve_ends_optimal():
     assert abs(g / ric - 1.0) <= 1e-3
 
 
+def test_schedule_velocity_plant_normalized_solve_ends_optimal():
+    # tests/data/stiff_axis_velocity_plant.json (stiff grid centre, schedule options, D12 = 1e-3):
+    # with Clarabel's full equilibration its normalized solve ended in a NumericalError and the
+    # previous route ran (four solves); reference: the checked Riccati bisection
+    d = json.loads((REPO / "tests" / "data" / "stiff_axis_velocity_plant.json").read_text())
+    P = control.ss(*[np.array(d[k], float) for k in "ABCD"])
+    ric = hinfsyn_riccati(P, d["nmeas"], d["ncon"], rtol=1e-7).gamma
+    with sdp.record() as log:
+        g, _ = lmi.lmi_gamma(P, d["nmeas"], d["ncon"])
+    assert [r.status for r in log] == ["optimal", "optimal"]
+    assert abs(g / ric - 1.0) <= 1e-3
+
+
 def test_lmi_gamma_does_not_depend_on_the_previous_solve():
     # a schedule worker solves many plants of one size in turn: same answer, bit for bit
     P, ny, nu = _axis_position_plant()

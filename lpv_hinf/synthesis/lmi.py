@@ -1130,7 +1130,7 @@ _COARSE_CLARABEL = {"tol_gap_abs": 1e-3, "tol_gap_rel": 1e-3, "tol_feas": 1e-4}
 #: equilibration ended in a NumericalError (stiff axis [4, 3], [8, 6]) or inaccurate, and
 #: without any, the 19-state stiff [8, 6] position plant stalled 0.43 % above the optimum.
 #: Measured (benchmarks/lmi_accuracy.py and the schedule's plants): status optimal on all
-#: 36 axis plants, 10-24 iterations instead of 13-32.
+#: 36 axis plants, 10-23 iterations instead of 13-36.
 _NORMALIZED_CLARABEL: dict[str, float] = {
     "tol_gap_abs": 1e-5,
     "tol_gap_rel": 1e-5,
