@@ -53,3 +53,32 @@ def test_padding_and_errors():
     with pytest.raises(LpvHinfError, match="prewarp"):
         discretize(control.tf([1], [1, 1]), 1e-3, prewarp=math.pi / 1e-3 * 2)
     assert not sos_stable(np.array([[1, 0, 0, 1, -2.1, 1.1]]))
+
+
+def _series_of_sections(sos: np.ndarray, Ts: float) -> control.StateSpace:
+    """The reference realization: python-control's series of ``ss(tf(section))``."""
+    out = None
+    for r in np.asarray(sos, float):
+        sec = control.ss(control.tf(r[:3], r[3:], Ts))
+        out = sec if out is None else control.series(out, sec)
+    return out
+
+
+def test_sos_ss_is_python_controls_series_bit_for_bit():
+    # sections of every kind a schedule holds: complex and real pole pairs, first-order
+    # sections padded with a zero (b2 = a2 = 0), an integrator, identity padding
+    rng = np.random.default_rng(3)
+    Ts = 5e-4
+    K = control.tf([0.5, 40, 900], [1, 60, 0]) * control.tf([1, 30, 2e4], [1, 50, 9e4])
+    pi = discretize(control.tf([2.0, 3.0], [1.0, 0.0]), Ts)
+    padded = np.vstack([pi, [[1.0, 0.0, 0.0, 1.0, 0.0, 0.0]] * 2])
+    rows = [discretize(K, Ts, prewarp=120.0), padded]
+    for _ in range(6):
+        p = rng.uniform(0.2, 0.98) * np.exp(1j * rng.uniform(0.01, 2.5))
+        z = rng.uniform(-0.9, 0.99, 2)
+        rows.append(zpk_to_sos(z, [p, np.conj(p), rng.uniform(0.1, 0.9)], rng.uniform(0.1, 5.0), Ts))
+    for sos in rows:
+        a, b = _series_of_sections(sos, Ts), sos_ss(sos, Ts)
+        for name in "ABCD":
+            assert np.array_equal(np.asarray(getattr(a, name)), np.asarray(getattr(b, name))), name
+        assert b.dt == Ts

@@ -26,6 +26,7 @@ import math
 import control
 import numpy as np
 import scipy.signal as sig
+import slycot
 
 from ..errors import LpvHinfError
 from ..roots import assign_zeros, discrete_modulus, sections
@@ -166,13 +167,46 @@ def to_sos(Kd: control.LTI, *, n_sections: int | None = None) -> np.ndarray:
     return zpk_to_sos(z, p, k, float(Kt.dt), n_sections=n_sections)
 
 
+def _section_matrices(row: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(A, B, C, D)`` of one section: python-control's own transfer-function conversion
+    (the common-denominator form handed to SLICOT TD04AD, a minimal realization), called
+    directly instead of through ``control.ss``, which also computes a ``minreal`` it
+    discards and builds two model objects per section."""
+    tf = control.tf(row[:3], row[3:], Ts)
+    num, den, denorder = tf._common_den()
+    n, A, B, C, D = slycot.td04ad("C", 1, 1, denorder, den, num, tol=0)
+    return A[:n, :n], B[:n, :1], C[:1, :n], np.asarray(D, float).reshape(1, 1)
+
+
 def sos_ss(sos: np.ndarray, Ts: float) -> control.StateSpace:
-    """State-space model of an sos cascade (one section after the other), exact in the roots."""
-    sys = None
+    """State-space model of an sos cascade (one section after the other), exact in the roots.
+
+    The matrices are those of ``control.series`` of ``control.ss(control.tf(section))``
+    over the sections, bit for bit (tests/test_discrete.py), assembled with the block
+    formulas of python-control's series connection and one model object at the end
+    (a tenth of the time: verification builds two controllers at each of hundreds of
+    mesh points).
+    """
+    A = B = C = D = None
     for r in np.asarray(sos, float):
-        sec = control.ss(control.tf(r[:3], r[3:], Ts))
-        sys = sec if sys is None else control.series(sys, sec)
-    return sys
+        A2, B2, C2, D2 = _section_matrices(r, Ts)
+        if A is None:
+            A, B, C, D = A2, B2, C2, D2
+            continue
+        # control.series(sys, sec) = sec * sys (python-control's StateSpace.__mul__)
+        A = np.concatenate(
+            (
+                np.concatenate((A, np.zeros((A.shape[0], A2.shape[1]))), axis=1),
+                np.concatenate((B2 @ C, A2), axis=1),
+            ),
+            axis=0,
+        )
+        B = np.concatenate((B, B2 @ D), axis=0)
+        C = np.concatenate((D2 @ C, C2), axis=1)
+        D = D2 @ D
+    if A is None:
+        raise LpvHinfError("sos_ss: the sos array has no section")
+    return control.ss(A, B, C, D, Ts)
 
 
 def sos_to_tf(sos: np.ndarray, Ts: float) -> control.TransferFunction:
