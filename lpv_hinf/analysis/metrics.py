@@ -41,7 +41,7 @@ import numpy as np
 import scipy.linalg as la
 
 from ..lti.frequency import ResponseEvaluator
-from ..lti.norms import hinf_norm, is_stable
+from ..lti.norms import hinf_norm, hinf_norms_checked, is_stable
 from ..model.axis import AxisParameters
 from .loops import ClosedLoop, position_loop, timebase, velocity_loop
 
@@ -200,7 +200,11 @@ def slowest_time_constant(sys: control.StateSpace) -> float:
     if not sys.nstates:
         return 0.0
     Ts = float(sys.dt) if sys.isdtime(strict=True) else None
-    p = np.linalg.eigvals(np.asarray(sys.A, float))
+    return _slowest_of(np.linalg.eigvals(np.asarray(sys.A, float)), Ts)
+
+
+def _slowest_of(p: np.ndarray, Ts: float | None) -> float:
+    """:func:`slowest_time_constant` from the poles ``p`` of a system with states."""
     if Ts is not None:
         p = p[np.abs(p) > 0]
         if p.size == 0:
@@ -212,7 +216,11 @@ def slowest_time_constant(sys: control.StateSpace) -> float:
 
 def response_horizon(sys: control.StateSpace, minimum: float) -> float:
     """Simulation horizon: eight slowest time constants, at least ``minimum``, at most :data:`MAX_HORIZON`."""
-    tau = slowest_time_constant(sys)
+    return _horizon_of(slowest_time_constant(sys), minimum)
+
+
+def _horizon_of(tau: float, minimum: float) -> float:
+    """:func:`response_horizon` from the slowest time constant ``tau``."""
     return float(min(MAX_HORIZON, max(minimum, HORIZON_TIME_CONSTANTS * tau)))
 
 
@@ -452,6 +460,11 @@ def zeta_min(sys: control.StateSpace) -> tuple[float, float]:
     """Smallest damping ratio of the poles of ``sys`` and the frequency of that pole."""
     Ts = float(sys.dt) if sys.isdtime(strict=True) else None
     poles = np.linalg.eigvals(np.asarray(sys.A, float)) if sys.nstates else np.zeros(0)
+    return _zeta_of(poles, Ts)
+
+
+def _zeta_of(poles: np.ndarray, Ts: float | None) -> tuple[float, float]:
+    """:func:`zeta_min` from the poles of a system."""
     if poles.size == 0:
         return 1.0, 0.0
     z, w = damping_of(poles, Ts)
@@ -520,6 +533,24 @@ def classical_margins(L: control.StateSpace, *, n_freq: int = 4000) -> tuple[flo
         if 0 < m < 1.0:
             gms.append(1.0 / m)
     return (min(gms) if gms else math.inf), (min(pms) if pms else math.inf)
+
+
+def _feedback_peaks(L: control.StateSpace) -> tuple[float, float, float]:
+    """``(||S||_inf, ||T||_inf, disk margin)`` of a SISO loop, from one realization.
+
+    ``S``, ``T = 1 - S`` and ``S - T = 2 S - 1`` share the state matrix and the
+    input of :func:`_sens`; they are the three output channels of one system,
+    whose norms :func:`~lpv_hinf.lti.norms.hinf_norms_checked` computes from one
+    decomposition (AB13DD still on each channel's own realization, the same
+    matrices as ``hinf_norm(S)``, ``hinf_norm(T)`` and :func:`disk_margin`).
+    """
+    S, T = _sens(L)
+    Cs, Ds = np.asarray(S.C, float), np.asarray(S.D, float)
+    C3 = np.vstack([Cs, np.asarray(T.C, float), 2 * Cs])
+    D3 = np.vstack([Ds, np.asarray(T.D, float), 2 * Ds - 1.0])
+    es, et, ed = hinf_norms_checked(control.ss(S.A, S.B, C3, D3, timebase(S)), [[0], [1], [2]])
+    dm = 2.0 / ed.value if ed.value > 0 else math.inf
+    return es.value, et.value, dm
 
 
 def disk_margin(L: control.StateSpace) -> float:
@@ -622,17 +653,24 @@ def loop_metrics(
         gain of a continuous loop.
     """
     sys = loop.sys
-    stable = is_stable(sys)
-    zmin, wz = zeta_min(sys)
+    # the poles, once: stability, damping, slowest time constant and horizons (as is_stable,
+    # zeta_min, slowest_time_constant and response_horizon compute them, from the same matrix)
+    Ts = float(sys.dt) if sys.isdtime(strict=True) else None
+    poles = np.linalg.eigvals(np.asarray(sys.A, float)) if sys.nstates else np.zeros(0)
+    if poles.size:
+        stable = bool(np.max(np.abs(poles)) < 1.0 if Ts is not None else np.max(poles.real) < 0.0)
+    else:
+        stable = is_stable(sys)
+    zmin, wz = _zeta_of(poles, Ts)
     if not stable:
         return LoopMetrics(
             False, None, None, zmin, wz, math.inf, math.inf, math.inf, 0.0, 0.0, 0.0, math.inf, math.inf, True
         )
-    tau = slowest_time_constant(sys)
-    horizon = response_horizon(sys, t_ref)
+    tau = _slowest_of(poles, Ts) if poles.size else 0.0
+    horizon = _horizon_of(tau, t_ref)
     t = time_grid(sys, horizon)
     im, il = loop.index(reference_output), loop.index(link_output)
-    t_ld = time_grid(sys, response_horizon(sys, max(t_load, IAE_WINDOW)))
+    t_ld = time_grid(sys, _horizon_of(tau, max(t_load, IAE_WINDOW)))
     if t_ld.size == t.size and np.array_equal(t_ld, t):  # one pass for both steps
         y, y_ld = step_responses(sys, [0, 1], t)
     else:
@@ -642,11 +680,8 @@ def loop_metrics(
     current_peak = float(np.max(np.abs(y[loop.index(current_output)])))
     dc = control.dcgain(control.ss(sys.A, sys.B[:, :1], sys.C[im : im + 1], sys.D[im : im + 1, :1], sys.dt))
     sse = abs(1.0 - float(np.real(dc)))
-    S, T = _sens(loop.L)
-    s_peak = hinf_norm(S)[0]
-    t_peak = hinf_norm(T)[0]
+    s_peak, t_peak, dm = _feedback_peaks(loop.L)
     gm, pm = classical_margins(loop.L)
-    dm = disk_margin(loop.L)
     ld = _load_from_response(
         loop, t_ld, y_ld, load_error_output, twist_outputs or ("motor_velocity", "link_velocity")
     )

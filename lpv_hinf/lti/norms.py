@@ -23,7 +23,7 @@ peak.  Neither route alone is trusted.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import control
@@ -39,8 +39,10 @@ __all__ = [
     "NormEstimate",
     "hinf_norm",
     "hinf_norm_checked",
+    "hinf_norms_checked",
     "hinf_norm_ab13dd",
     "peak_gain_sweep",
+    "peak_gain_sweeps",
     "hinf_level_certified",
     "is_stable",
     "spectral_abscissa",
@@ -154,13 +156,15 @@ _PROBE_EVERY = 32  # ... checked at the located peaks and at every this many gri
 
 
 def _refine_peaks(
-    sigma: Callable[[np.ndarray], np.ndarray], lo: np.ndarray, hi: np.ndarray
+    sigma: Callable[[np.ndarray, np.ndarray], np.ndarray], lo: np.ndarray, hi: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Largest sampled value of ``sigma`` in each bracket ``[lo_k, hi_k]``, zooming in on it.
 
     Every step samples each bracket at :data:`_REFINE_POINTS` equally spaced
-    frequencies (all brackets in one batch) and keeps the two intervals around
-    the best sample.  A bracket is done when it is narrower than
+    frequencies (all brackets in one batch: ``sigma(om, k)`` gets the frequencies
+    ``om`` of shape ``(brackets, points)`` and the brackets' indices ``k``, and
+    returns the values in that shape) and keeps the two intervals around the
+    best sample.  A bracket is done when it is narrower than
     :data:`_REFINE_XTOL` times its upper end, or when its samples differ by
     less than :data:`_REFINE_VTOL` of their largest (near a smooth maximum the
     peak exceeds the best sample by less than that spread).  The values
@@ -176,7 +180,7 @@ def _refine_peaks(
         idx = np.nonzero(live)[0]
         om = lo[idx, None] + (hi - lo)[idx, None] * frac[None, :]
         with np.errstate(all="ignore"):
-            g = sigma(om.reshape(-1)).reshape(om.shape)
+            g = sigma(om, idx)
         g = np.where(np.isfinite(g), g, -np.inf)
         j = np.argmax(g, axis=1)
         k = np.arange(idx.size)
@@ -193,6 +197,33 @@ def _refine_peaks(
         if not np.any(live):
             break
     return best_v, best_w
+
+
+def _sweep_grid(poles: np.ndarray, top: float, n_grid: int) -> tuple[np.ndarray, float]:
+    """The sweep's frequencies (see :func:`peak_gain_sweep`) and their upper end ``hi``."""
+    wn = np.abs(poles)
+    wn_pos = wn[wn > 1e-9]
+    lo = max(1e-6, 1e-2 * float(np.min(wn_pos))) if wn_pos.size else 1e-3
+    hi = 1e2 * float(np.max(wn_pos)) if wn_pos.size else 1e3
+    hi = min(hi, top * (1 - 1e-12)) if math.isfinite(top) else hi
+    lo = min(lo, 0.5 * hi)
+    w = [np.logspace(math.log10(lo), math.log10(hi), n_grid)]
+    for p, r in zip(poles, wn):
+        if r > 1e-9:
+            z = -p.real / r
+            if z < 0.5:
+                w.append(r * (1.0 + max(z, 1e-7) * np.linspace(-6.0, 6.0, 41)))
+    w.append(np.array([hi]))
+    w = np.concatenate(w)
+    w = np.unique(w[(w > 0) & (w <= hi)])
+    return np.concatenate([[0.0], w]), hi
+
+
+def _local_maxima(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The eight largest interior local maxima of ``g`` and those with the global maximum (indices)."""
+    inner = np.nonzero((g[1:-1] >= g[:-2]) & (g[1:-1] >= g[2:]))[0] + 1
+    cand = inner[np.argsort(g[inner])[::-1][:8]]
+    return cand, np.unique(np.append(cand, int(np.argmax(g))))
 
 
 def peak_gain_sweep(
@@ -235,8 +266,42 @@ def peak_gain_sweep(
     Returns
     -------
     peak, frequency [rad/s]
+
+    See Also
+    --------
+    peak_gain_sweeps : the same sweep for several output channels of one system.
+    """
+    p = _abcd(sys)[2].shape[0]
+    return peak_gain_sweeps(sys, [range(p)], max_frequency=max_frequency, n_grid=n_grid)[0]
+
+
+def peak_gain_sweeps(
+    sys: control.StateSpace,
+    channels: Sequence[Sequence[int]],
+    *,
+    max_frequency: float | None = None,
+    n_grid: int = 3000,
+) -> list[tuple[float, float]]:
+    """:func:`peak_gain_sweep` of several output channels of one system, from one decomposition.
+
+    ``channels[k]`` lists the outputs of channel ``k`` (all inputs); the result
+    ``k`` is the sweep's peak and frequency of the system with those outputs
+    alone, by the rules of :func:`peak_gain_sweep`, applied to each channel on
+    its own (its own probes, its own choice between the modal refinement and
+    LU, its own brackets).  What the channels share is what depends on ``A``
+    and ``B`` only: the grid (from the poles), the eigendecomposition or Schur
+    form, and the LU solves of ``(x I - A) v = B`` at the frequencies that
+    several channels need.  The responses of a channel are its rows of the
+    shared ones, equal to those of the channel's own system up to the rounding
+    of the last product with ``C``.  Used for ``S``, ``T`` and ``S - T`` of one
+    loop, which differ only in ``C`` and ``D``.
+
+    Returns
+    -------
+    list of (peak, frequency [rad/s]), one per channel
     """
     A, B, C, D = _abcd(sys)
+    rows = [np.asarray(list(c), int) for c in channels]
     discrete = sys.isdtime(strict=True)
     dt = float(sys.dt) if discrete else 0.0
     nyq = math.pi / dt if discrete else math.inf
@@ -245,80 +310,94 @@ def peak_gain_sweep(
     if discrete and poles.size:
         nz = np.abs(poles) > 0
         poles = np.log(poles[nz]) / dt
-    wn = np.abs(poles)
-    wn_pos = wn[wn > 1e-9]
-    lo = max(1e-6, 1e-2 * float(np.min(wn_pos))) if wn_pos.size else 1e-3
-    hi = 1e2 * float(np.max(wn_pos)) if wn_pos.size else 1e3
-    hi = min(hi, top * (1 - 1e-12)) if math.isfinite(top) else hi
-    lo = min(lo, 0.5 * hi)
-    w = [np.logspace(math.log10(lo), math.log10(hi), n_grid)]
-    for p, r in zip(poles, wn):
-        if r > 1e-9:
-            z = -p.real / r
-            if z < 0.5:
-                w.append(r * (1.0 + max(z, 1e-7) * np.linspace(-6.0, 6.0, 41)))
-    w.append(np.array([hi]))
-    w = np.concatenate(w)
-    w = np.unique(w[(w > 0) & (w <= hi)])
-    w = np.concatenate([[0.0], w])
+    w, hi = _sweep_grid(poles, top, n_grid)
 
     def x_of(om: np.ndarray) -> np.ndarray:
         return np.exp(1j * om * dt) if discrete else 1j * om
 
-    def sigma_exact(om: np.ndarray) -> np.ndarray:
-        return _sigma_max(lu_response(A, B, C, D, x_of(om)))
+    def lu(om: np.ndarray) -> np.ndarray:
+        with np.errstate(all="ignore"):
+            return lu_response(A, B, C, D, x_of(om))
 
-    def local_maxima(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        inner = np.nonzero((g[1:-1] >= g[:-2]) & (g[1:-1] >= g[2:]))[0] + 1
-        cand = inner[np.argsort(g[inner])[::-1][:8]]
-        return cand, np.unique(np.append(cand, int(np.argmax(g))))
+    def sig(G: np.ndarray, k: int) -> np.ndarray:
+        """Finite largest singular values of channel ``k`` of the responses ``G`` (0 where not finite)."""
+        with np.errstate(all="ignore"):
+            g = _sigma_max(G[:, rows[k], :])
+        return np.where(np.isfinite(g), g, 0.0)
 
     modal = _Modal(A, B, C, D) if A.size else None
     ev = modal if modal is not None and modal.ok else ResponseEvaluator(A, B, C, D)
     with np.errstate(all="ignore"):
-        g = _sigma_max(ev(x_of(w)))
-    g = np.where(np.isfinite(g), g, 0.0)
-    cand, tops = local_maxima(g)
-    probe = np.unique(np.concatenate([tops, np.arange(0, w.size, _PROBE_EVERY)]))
-    with np.errstate(all="ignore"):
-        gp = sigma_exact(w[probe])
-    gp = np.where(np.isfinite(gp), gp, 0.0)
-    gap = float(np.max(np.abs(gp - g[probe]))) / max(float(np.max(gp)), 1e-300)
-    if ev is modal and gap <= _MODAL_RTOL:
-        # the eigendecomposition is as good as LU here: refine with it (one bounded scalar search each)
-        best = int(np.argmax(g))
-        peak, wpk = float(g[best]), float(w[best])
-        for i in cand:
-            a, b = float(w[i - 1]), float(w[i + 1])
+        G = ev(x_of(w))
+    every = np.arange(0, w.size, _PROBE_EVERY)
+    g = [sig(G, k) for k in range(len(rows))]
+    found = [_local_maxima(gk) for gk in g]
+    probes = [np.unique(np.concatenate([tops, every])) for _, tops in found]
+    union = np.unique(np.concatenate(probes))
+    G_union = lu(w[union])
+    out: list[tuple[float, float]] = []
+    lu_grid: np.ndarray | None = None
+    brackets: list[tuple[int, np.ndarray]] = []  # (channel, candidates) refined by LU below
+    for k in range(len(rows)):
+        (cand, tops), probe = found[k], probes[k]
+        gp = sig(G_union[np.searchsorted(union, probe)], k)
+        gk = g[k]
+        gap = float(np.max(np.abs(gp - gk[probe]))) / max(float(np.max(gp)), 1e-300)
+        if ev is modal and gap <= _MODAL_RTOL:
+            # the eigendecomposition is as good as LU here: refine with it (one bounded scalar search each)
+            best = int(np.argmax(gk))
+            peak, wpk = float(gk[best]), float(w[best])
+            for i in cand:
+                a, b = float(w[i - 1]), float(w[i + 1])
 
-            def f(om: float) -> float:
-                return -float(_sigma_max(modal(x_of(np.array([om]))))[0])
+                def f(om: float, k: int = k) -> float:
+                    return -float(_sigma_max(modal(x_of(np.array([om])))[:, rows[k], :])[0])
 
-            r = minimize_scalar(f, bounds=(a, b), method="bounded", options={"xatol": 1e-12 * b})
-            if -r.fun > peak:
-                peak, wpk = float(-r.fun), float(r.x)
-    else:
+                r = minimize_scalar(f, bounds=(a, b), method="bounded", options={"xatol": 1e-12 * b})
+                if -r.fun > peak:
+                    peak, wpk = float(-r.fun), float(r.x)
+            out.append((peak, wpk))
+            continue
         # every value by LU; the fast grid only locates the peaks, unless it is off by too much
         ge = gp[np.searchsorted(probe, tops)]
         if gap > _FAST_RTOL:
-            with np.errstate(all="ignore"):
-                g = sigma_exact(w)
-            g = np.where(np.isfinite(g), g, 0.0)
-            cand, tops = local_maxima(g)
-            ge = g[tops]
+            if lu_grid is None:
+                lu_grid = lu(w)
+            gk = sig(lu_grid, k)
+            cand, tops = _local_maxima(gk)
+            ge = gk[tops]
         best = int(np.argmax(ge))
         peak, wpk = float(ge[best]), float(w[tops[best]])
+        out.append((peak, wpk))
         cand = cand[ge[np.searchsorted(tops, cand)] >= _REFINE_WITHIN * peak]
         if cand.size:
-            vals, freqs = _refine_peaks(sigma_exact, w[cand - 1], w[cand + 1])
-            k = int(np.argmax(vals))
-            if vals[k] > peak:
-                peak, wpk = float(vals[k]), float(freqs[k])
+            brackets.append((k, cand))
+    if brackets:
+        owner = np.concatenate([np.full(c.size, k) for k, c in brackets])
+        cand = np.concatenate([c for _, c in brackets])
+
+        def sigma(om: np.ndarray, idx: np.ndarray) -> np.ndarray:
+            Gs = lu(om.reshape(-1)).reshape(om.shape + D.shape)
+            vals = np.empty(om.shape)
+            for k in np.unique(owner[idx]):
+                sel = owner[idx] == k
+                vals[sel] = _sigma_max(Gs[sel].reshape((-1,) + D.shape)[:, rows[k], :]).reshape(
+                    -1, om.shape[1]
+                )
+            return vals
+
+        vals, freqs = _refine_peaks(sigma, w[cand - 1], w[cand + 1])
+        for k, _ in brackets:
+            mine = owner == k
+            j = int(np.argmax(np.where(mine, vals, -np.inf)))
+            if vals[j] > out[k][0]:
+                out[k] = (float(vals[j]), float(freqs[j]))
     if not discrete and max_frequency is None and D.size:
-        dinf = float(np.linalg.norm(D, 2))
-        if dinf > peak:
-            peak, wpk = dinf, math.inf
-    return peak, wpk
+        for k in range(len(rows)):
+            dinf = float(np.linalg.norm(D[rows[k]], 2))
+            if dinf > out[k][0]:
+                out[k] = (dinf, math.inf)
+    return out
 
 
 @dataclass(frozen=True)
@@ -345,21 +424,42 @@ def hinf_norm_checked(sys: control.StateSpace, *, max_frequency: float | None = 
     With ``max_frequency`` (a continuous model evaluated only up to, say, the
     Nyquist frequency of its implementation) the sweep alone is used.
     """
+    p = _abcd(sys)[2].shape[0]
+    return hinf_norms_checked(sys, [range(p)], max_frequency=max_frequency)[0]
+
+
+def hinf_norms_checked(
+    sys: control.StateSpace, channels: Sequence[Sequence[int]], *, max_frequency: float | None = None
+) -> list[NormEstimate]:
+    """:func:`hinf_norm_checked` of several output channels of one system (outputs ``channels[k]``).
+
+    The sweeps share one decomposition (:func:`peak_gain_sweeps`); AB13DD, and
+    the Hamiltonian test where it decides, run on each channel's own system, so
+    every value is reconciled exactly as :func:`hinf_norm_checked` would.
+    """
     A, B, C, D = _finite_abcd(sys)
     if not is_stable(sys):
-        return NormEstimate(math.inf, math.nan, math.inf, math.inf, "unstable")
-    sw, wsw = peak_gain_sweep(sys, max_frequency=max_frequency)
+        return [NormEstimate(math.inf, math.nan, math.inf, math.inf, "unstable") for _ in channels]
+    sweeps = peak_gain_sweeps(sys, channels, max_frequency=max_frequency)
     if max_frequency is not None and not sys.isdtime(strict=True):
-        return NormEstimate(sw, wsw, math.nan, sw, "sweep")
-    ab, wab = hinf_norm_ab13dd(sys)
-    if abs(ab - sw) <= _AGREE_RTOL * max(ab, sw, 1e-300):
-        return NormEstimate(max(ab, sw), wab if ab >= sw else wsw, ab, sw, "agree")
-    if sw > ab:
-        return NormEstimate(sw, wsw, ab, sw, "sweep")
-    # AB13DD above every swept value: did the sweep miss a narrow peak?
-    if hinf_level_certified(sys, sw * (1.0 + 1e-5)):
-        return NormEstimate(sw, wsw, ab, sw, "sweep-certified")
-    return NormEstimate(ab, wab, ab, sw, "ab13dd")
+        return [NormEstimate(sw, wsw, math.nan, sw, "sweep") for sw, wsw in sweeps]
+    out = []
+    for c, (sw, wsw) in zip(channels, sweeps):
+        r = np.asarray(list(c), int)
+        sub = sys if r.size == C.shape[0] and np.array_equal(r, np.arange(r.size)) else None
+        if sub is None:
+            sub = control.ss(A, B, C[r], D[r], sys.dt)
+        ab, wab = hinf_norm_ab13dd(sub)
+        if abs(ab - sw) <= _AGREE_RTOL * max(ab, sw, 1e-300):
+            out.append(NormEstimate(max(ab, sw), wab if ab >= sw else wsw, ab, sw, "agree"))
+        elif sw > ab:
+            out.append(NormEstimate(sw, wsw, ab, sw, "sweep"))
+        # AB13DD above every swept value: did the sweep miss a narrow peak?
+        elif hinf_level_certified(sub, sw * (1.0 + 1e-5)):
+            out.append(NormEstimate(sw, wsw, ab, sw, "sweep-certified"))
+        else:
+            out.append(NormEstimate(ab, wab, ab, sw, "ab13dd"))
+    return out
 
 
 def hinf_norm(sys: control.StateSpace, *, max_frequency: float | None = None) -> tuple[float, float]:
