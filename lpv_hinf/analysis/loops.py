@@ -14,6 +14,7 @@ same loops from a schedule table read back from disk.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import control
@@ -54,6 +55,17 @@ def zoh(sys: control.StateSpace, Ts: float) -> control.StateSpace:
     return control.sample_system(sys, Ts, method="zoh")
 
 
+Matrices = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def _matrices(sys: control.LTI) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """``(A, B, C, D, timebase)`` of ``sys`` (converted to state space when it is not)."""
+    if not isinstance(sys, control.StateSpace):
+        sys = control.ss(sys)
+    A, B, C, D = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
+    return A, B, C, D, timebase(sys)
+
+
 def close_loop(
     P: control.StateSpace,
     C: control.StateSpace,
@@ -79,10 +91,20 @@ def close_loop(
     ClosedLoop
         Inputs ``[r, d, n]``; outputs ``P's outputs + [u]``.
     """
-    P = control.ss(P)
-    C = control.ss(C)
-    Ap, Bp, Cp, Dp = (np.asarray(m, float) for m in (P.A, P.B, P.C, P.D))
-    Ac, Bc, Cc, Dc = (np.asarray(m, float) for m in (C.A, C.B, C.C, C.D))
+    Pm = _matrices(P)
+    sys_m, L_m = _close(Pm[:4], _matrices(C)[:4], None if prefilter is None else _matrices(prefilter)[:4])
+    dt = Pm[4]
+    return ClosedLoop(sys=control.ss(*sys_m, dt), L=control.ss(*L_m, dt), outputs=tuple(out_names) + ("u",))
+
+
+def _close(P: Matrices, C: Matrices, F: Matrices | None) -> tuple[Matrices, Matrices]:
+    """The matrices of :func:`close_loop`: the closed loop and the loop transfer function ``L``.
+
+    ``L`` has the realization of ``control.series(C, P[u -> y1])`` (python-control's
+    series connection, the same block formulas and products).
+    """
+    Ap, Bp, Cp, Dp = P
+    Ac, Bc, Cc, Dc = C
     nC = Ac.shape[0]
     Bc = Bc.reshape(nC, 1)
     Cc = Cc.reshape(1, nC)
@@ -117,24 +139,34 @@ def close_loop(
     Cu = np.hstack([u_xp, u_xc])
     Dy = np.hstack([du * u_r, du * u_d + dd])
     Du = np.array([[u_r, u_d]])
-    dt = timebase(P)
     Cc_all = np.vstack([Cy, Cu])
     D_all = np.vstack([Dy, Du])
     # noise on y1 enters the controller exactly like -r (before the prefilter)
     B = np.hstack([B, -B[:, :1]])
     D_all = np.hstack([D_all, -D_all[:, :1]])
-    if prefilter is not None:
-        A, B, Cc_all, D_all = _prefix_reference(A, B, Cc_all, D_all, control.ss(prefilter))
-    sys = control.ss(A, B, Cc_all, D_all, dt)
-    L = control.series(C, control.ss(Ap, bu, c1, du[:1], dt))
-    return ClosedLoop(sys=sys, L=control.ss(L), outputs=tuple(out_names) + ("u",))
+    if F is not None:
+        A, B, Cc_all, D_all = _prefix_reference(A, B, Cc_all, D_all, F)
+    # L = control.series(C, G1) = G1 * C with G1 = (Ap, bu, c1, du[:1]) (python-control's __mul__)
+    g_b, g_c, g_d = bu, c1, du[:1]
+    Ac2, Bc2, Cc2, Dc2 = C
+    LA = np.concatenate(
+        (
+            np.concatenate((Ac2, np.zeros((Ac2.shape[0], Ap.shape[1]))), axis=1),
+            np.concatenate((g_b @ Cc2, Ap), axis=1),
+        ),
+        axis=0,
+    )
+    LB = np.concatenate((Bc2, g_b @ Dc2), axis=0)
+    LC = np.concatenate((g_d @ Cc2, g_c), axis=1)
+    LD = g_d @ Dc2
+    return (A, B, Cc_all, D_all), (LA, LB, LC, LD)
 
 
 def _prefix_reference(
-    A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, F: control.StateSpace
+    A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, F: Matrices
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Put the SISO filter ``F`` in front of input 0 of ``(A, B, C, D)``."""
-    Af, Bf, Cf, Df = (np.asarray(m, float) for m in (F.A, F.B, F.C, F.D))
+    """Put the SISO filter ``F = (Af, Bf, Cf, Df)`` in front of input 0 of ``(A, B, C, D)``."""
+    Af, Bf, Cf, Df = F
     nf, n = Af.shape[0], A.shape[0]
     df = float(Df.reshape(()))
     br, dr = B[:, :1], D[:, :1]
@@ -147,50 +179,40 @@ def _prefix_reference(
     return A2, B2, C2, D2
 
 
+def _with_disturbance(G: Matrices) -> Matrices:
+    """Duplicate the single input so that the plant takes ``[u, d]`` (same channel)."""
+    A, B, C, D = G
+    return A, np.hstack([B, B]), C, np.hstack([D, D])
+
+
 def _plant_with_disturbance(G: control.StateSpace) -> control.StateSpace:
     """Duplicate the single input so that the plant takes ``[u, d]`` (same channel)."""
-    G = control.ss(G)
-    B = np.asarray(G.B, float)
-    D = np.asarray(G.D, float)
-    dt = timebase(G)
-    return control.ss(G.A, np.hstack([B, B]), G.C, np.hstack([D, D]), dt)
+    A, B, C, D, dt = _matrices(G)
+    return control.ss(*_with_disturbance((A, B, C, D)), dt)
 
 
-def velocity_loop(
-    axis: AxisParameters, Cv: control.LTI, *, Ts: float | None = None, prefilter: control.LTI | None = None
-) -> ClosedLoop:
-    """Closed velocity loop: inputs ``[r (rad/s), d (A), n (rad/s)]``; outputs ``[omega_m, Kr*omega_l, u]``.
+def _readonly(*arrays: np.ndarray) -> Matrices:
+    for a in arrays:
+        a.setflags(write=False)
+    return arrays  # type: ignore[return-value]
 
-    With ``Ts`` the plant is discretized by ZOH and ``Cv`` (and ``prefilter``)
-    must be discrete at that sample time.
+
+@functools.lru_cache(maxsize=64)
+def _axis_matrices(axis: AxisParameters, Ts: float | None) -> Matrices:
+    """The axis model (:func:`~lpv_hinf.model.axis.axis_ss`), ZOH-discretized at ``Ts`` when given.
+
+    Cached (read-only arrays): the loops of one point need the same plant several times.
     """
     G = axis_ss(axis)
     if Ts is not None:
         G = zoh(G, Ts)
-    return close_loop(
-        _plant_with_disturbance(G),
-        control.ss(Cv),
-        ("motor_velocity", "link_velocity"),
-        prefilter=prefilter,
-    )
+    return _readonly(*_matrices(G)[:4])
 
 
-def position_plant(
-    axis: AxisParameters,
-    Cv: control.LTI,
-    *,
-    Ts: float | None = None,
-    velocity_prefilter: control.LTI | None = None,
-) -> control.StateSpace:
-    """Plant of the position loop: the closed velocity loop plus integration.
-
-    Inputs ``[omega_ref (rad/s), d (A)]``; outputs ``[theta_m, Kr*theta_l,
-    omega_m, Kr*omega_l, i]`` (positions in rad, motor side).  In discrete
-    time the axis is discretized by ZOH with the position states included,
-    so the sampled positions are exact.
-    """
-    G = axis_ss(axis)
-    A, B, Cm = (np.asarray(m, float) for m in (G.A, G.B, G.C))
+@functools.lru_cache(maxsize=64)
+def _position_axis_matrices(axis: AxisParameters, Ts: float | None) -> Matrices:
+    """The axis with the motor position as an extra state (:func:`position_plant`), ZOH at ``Ts``."""
+    A, B, Cm = _axis_matrices(axis, None)[:3]
     # One extra state, theta_m (integral of omega_m).  The link position is
     # not integrated separately: Kr*theta_l = theta_m - Kr*delta with delta
     # (state 2) the spring deflection, so no redundant marginal mode appears.
@@ -208,20 +230,57 @@ def position_plant(
     Gp = control.ss(Aa, Ba, Ca, np.zeros((4, 1)))
     if Ts is not None:
         Gp = zoh(Gp, Ts)
-    # inner loop: u = Cv (omega_ref - omega_m): measured output is row 2
-    Gi = _plant_with_disturbance(Gp)
-    order = [2, 0, 1, 3]
-    Gi = control.ss(Gi.A, Gi.B, np.asarray(Gi.C)[order], np.asarray(Gi.D)[order], timebase(Gi))
-    inner = close_loop(
-        Gi,
-        control.ss(Cv),
-        ("motor_velocity", "motor_position", "link_position", "link_velocity"),
-        prefilter=velocity_prefilter,
+    return _readonly(*_matrices(Gp)[:4])
+
+
+def velocity_loop(
+    axis: AxisParameters, Cv: control.LTI, *, Ts: float | None = None, prefilter: control.LTI | None = None
+) -> ClosedLoop:
+    """Closed velocity loop: inputs ``[r (rad/s), d (A), n (rad/s)]``; outputs ``[omega_m, Kr*omega_l, u]``.
+
+    With ``Ts`` the plant is discretized by ZOH and ``Cv`` (and ``prefilter``)
+    must be discrete at that sample time.
+    """
+    G = _with_disturbance(_axis_matrices(axis, Ts))
+    F = None if prefilter is None else _matrices(prefilter)[:4]
+    sys_m, L_m = _close(G, _matrices(Cv)[:4], F)
+    dt = Ts if Ts is not None else 0
+    return ClosedLoop(
+        sys=control.ss(*sys_m, dt),
+        L=control.ss(*L_m, dt),
+        outputs=("motor_velocity", "link_velocity", "u"),
     )
-    S = inner.sys
+
+
+def _position_plant_matrices(
+    axis: AxisParameters, Cv: control.LTI, Ts: float | None, velocity_prefilter: control.LTI | None
+) -> Matrices:
+    Ga, Gb, Gc, Gd = _with_disturbance(_position_axis_matrices(axis, Ts))
+    # inner loop: u = Cv (omega_ref - omega_m): measured output is row 2
+    order = [2, 0, 1, 3]
+    F = None if velocity_prefilter is None else _matrices(velocity_prefilter)[:4]
+    (A, B, C, D), _ = _close((Ga, Gb, Gc[order], Gd[order]), _matrices(Cv)[:4], F)
     order = [1, 2, 0, 3, 4]  # theta_m, theta_l, omega_m, omega_l, i
-    B, D = np.asarray(S.B)[:, :2], np.asarray(S.D)[:, :2]  # [omega_ref, d]
-    return control.ss(S.A, B, np.asarray(S.C)[order], D[order], timebase(S))
+    return A, B[:, :2], C[order], D[:, :2][order]  # inputs [omega_ref, d]
+
+
+def position_plant(
+    axis: AxisParameters,
+    Cv: control.LTI,
+    *,
+    Ts: float | None = None,
+    velocity_prefilter: control.LTI | None = None,
+) -> control.StateSpace:
+    """Plant of the position loop: the closed velocity loop plus integration.
+
+    Inputs ``[omega_ref (rad/s), d (A)]``; outputs ``[theta_m, Kr*theta_l,
+    omega_m, Kr*omega_l, i]`` (positions in rad, motor side).  In discrete
+    time the axis is discretized by ZOH with the position states included,
+    so the sampled positions are exact.
+    """
+    return control.ss(
+        *_position_plant_matrices(axis, Cv, Ts, velocity_prefilter), Ts if Ts is not None else 0
+    )
 
 
 def position_loop(
@@ -239,10 +298,12 @@ def position_loop(
     position controller's output is the velocity loop's reference, which
     passes through ``velocity_prefilter``.
     """
-    Pp = position_plant(axis, Cv, Ts=Ts, velocity_prefilter=velocity_prefilter)
-    return close_loop(
-        Pp,
-        control.ss(Cp),
-        ("motor_position", "link_position", "motor_velocity", "link_velocity", "current"),
-        prefilter=prefilter,
+    Pp = _position_plant_matrices(axis, Cv, Ts, velocity_prefilter)
+    F = None if prefilter is None else _matrices(prefilter)[:4]
+    sys_m, L_m = _close(Pp, _matrices(Cp)[:4], F)
+    dt = Ts if Ts is not None else 0
+    return ClosedLoop(
+        sys=control.ss(*sys_m, dt),
+        L=control.ss(*L_m, dt),
+        outputs=("motor_position", "link_position", "motor_velocity", "link_velocity", "current", "u"),
     )
