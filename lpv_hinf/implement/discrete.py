@@ -167,13 +167,53 @@ def to_sos(Kd: control.LTI, *, n_sections: int | None = None) -> np.ndarray:
     return zpk_to_sos(z, p, k, float(Kt.dt), n_sections=n_sections)
 
 
-def _section_matrices(row: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``(A, B, C, D)`` of one section: python-control's own transfer-function conversion
-    (the common-denominator form handed to SLICOT TD04AD, a minimal realization), called
-    directly instead of through ``control.ss``, which also computes a ``minreal`` it
-    discards and builds two model objects per section."""
-    tf = control.tf(row[:3], row[3:], Ts)
-    num, den, denorder = tf._common_den()
+def _leading_trimmed(c: np.ndarray) -> np.ndarray:
+    """``c`` without its leading exact zeros (``[0.0]`` when all are zero), as python-control stores it."""
+    nz = np.flatnonzero(c)
+    return c[nz[0] :] if nz.size else np.zeros(1)
+
+
+def _common_denominator(b: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The arrays python-control hands to TD04AD for the SISO transfer function ``b / a``.
+
+    ``TransferFunction._common_den`` of python-control 0.10 for one input and one
+    output, step for step: leading zeros trimmed, zeros, poles and gain by
+    scipy's ``tf2zpk``, poles with an imaginary part below ``2 sqrt(eps)`` made
+    real, and both polynomials rebuilt from their roots with ``numpy.poly``.
+    tests/test_discrete.py checks the resulting realization against
+    ``control.ss(control.tf(b, a))`` bit for bit.
+    """
+    num, den = _leading_trimmed(b), _leading_trimmed(a)
+    if not np.any(num):
+        den = np.ones(1)
+    eps = np.finfo(float).eps
+    imag_tol = 2 * math.sqrt(eps)
+    if np.abs(num).max() <= eps:
+        z, p, k = np.array([], dtype=float), np.roots(den), 0.0
+    else:
+        z, p, k = sig.tf2zpk(num, den)
+    poles = [c.real if abs(c.imag) < imag_tol else c for c in p]
+    n = len(poles)
+    den_out = np.zeros((1, n + 1))
+    num_out = np.zeros((1, 1, n + 1))
+    if not n:
+        den_out[0, 0] = 1.0
+        num_out[0, 0, 0] = k
+    else:
+        den_out[0, : n + 1] = np.poly(poles).real
+        numpoly = k * np.atleast_1d(np.poly(list(z)))
+        if len(numpoly) > n + 1:
+            raise LpvHinfError("sos_ss: a section is not proper")
+        num_out[0, 0, n + 1 - len(numpoly) : n + 1] = numpoly.real
+    return num_out, den_out, np.array([n])
+
+
+def _section_matrices(row: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(A, B, C, D)`` of one section by python-control's own conversion of a transfer
+    function (the common-denominator form handed to SLICOT TD04AD, a minimal
+    realization), without the model objects and the ``minreal`` that ``control.ss``
+    computes and discards."""
+    num, den, denorder = _common_denominator(row[:3], row[3:])
     n, A, B, C, D = slycot.td04ad("C", 1, 1, denorder, den, num, tol=0)
     return A[:n, :n], B[:n, :1], C[:1, :n], np.asarray(D, float).reshape(1, 1)
 
@@ -189,7 +229,7 @@ def sos_ss(sos: np.ndarray, Ts: float) -> control.StateSpace:
     """
     A = B = C = D = None
     for r in np.asarray(sos, float):
-        A2, B2, C2, D2 = _section_matrices(r, Ts)
+        A2, B2, C2, D2 = _section_matrices(r)
         if A is None:
             A, B, C, D = A2, B2, C2, D2
             continue

@@ -112,13 +112,20 @@ def hinf_norm_ab13dd(sys: control.StateSpace, *, tol: float = 1e-10) -> tuple[fl
     A, B, C, D = _finite_abcd(sys)
     if not is_stable(sys):
         return math.inf, math.nan
+    return _ab13dd(A, B, C, D, float(sys.dt) if sys.isdtime(strict=True) else None, tol)
+
+
+def _ab13dd(
+    A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, dt: float | None, tol: float = 1e-10
+) -> tuple[float, float]:
+    """AB13DD on the matrices of a stable system with finite entries (``dt``: None when continuous)."""
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
     if n == 0:
         return float(np.linalg.norm(D, 2)) if D.size else 0.0, 0.0
-    dico = "D" if sys.isdtime(strict=True) else "C"
+    dico = "D" if dt is not None else "C"
     gpeak, fpeak = slycot.ab13dd(dico, "I", "S", "D", n, m, p, A, np.eye(n), B, C, D, tol=tol)
-    if sys.isdtime(strict=True):
-        fpeak = float(fpeak) / float(sys.dt)
+    if dt is not None:
+        fpeak = float(fpeak) / dt
     return float(gpeak), float(fpeak)
 
 
@@ -444,18 +451,18 @@ def hinf_norms_checked(
     if max_frequency is not None and not sys.isdtime(strict=True):
         return [NormEstimate(sw, wsw, math.nan, sw, "sweep") for sw, wsw in sweeps]
     out = []
+    dt = float(sys.dt) if sys.isdtime(strict=True) else None
     for c, (sw, wsw) in zip(channels, sweeps):
         r = np.asarray(list(c), int)
-        sub = sys if r.size == C.shape[0] and np.array_equal(r, np.arange(r.size)) else None
-        if sub is None:
-            sub = control.ss(A, B, C[r], D[r], sys.dt)
-        ab, wab = hinf_norm_ab13dd(sub)
+        whole = r.size == C.shape[0] and np.array_equal(r, np.arange(r.size))
+        Cr, Dr = (C, D) if whole else (C[r], D[r])
+        ab, wab = _ab13dd(A, B, Cr, Dr, dt)  # stable and finite: checked above
         if abs(ab - sw) <= _AGREE_RTOL * max(ab, sw, 1e-300):
             out.append(NormEstimate(max(ab, sw), wab if ab >= sw else wsw, ab, sw, "agree"))
         elif sw > ab:
             out.append(NormEstimate(sw, wsw, ab, sw, "sweep"))
         # AB13DD above every swept value: did the sweep miss a narrow peak?
-        elif hinf_level_certified(sub, sw * (1.0 + 1e-5)):
+        elif hinf_level_certified(sys if whole else control.ss(A, B, Cr, Dr, sys.dt), sw * (1.0 + 1e-5)):
             out.append(NormEstimate(sw, wsw, ab, sw, "sweep-certified"))
         else:
             out.append(NormEstimate(ab, wab, ab, sw, "ab13dd"))
