@@ -49,8 +49,10 @@ def differences(a: Any, b: Any, path: str = "") -> Iterator[tuple[str, float, An
             yield f"{path}[len]", math.inf, len(a), len(b)
         for i, (x, y) in enumerate(zip(a, b)):
             yield from differences(x, y, f"{path}[{i}]")
-    elif isinstance(a, bool) or isinstance(b, bool) or not (
-        isinstance(a, (int, float)) and isinstance(b, (int, float))
+    elif (
+        isinstance(a, bool)
+        or isinstance(b, bool)
+        or not (isinstance(a, (int, float)) and isinstance(b, (int, float)))
     ):
         yield path, (0.0 if a == b else math.inf), a, b
     else:

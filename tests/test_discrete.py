@@ -82,3 +82,24 @@ def test_sos_ss_is_python_controls_series_bit_for_bit():
         for name in "ABCD":
             assert np.array_equal(np.asarray(getattr(a, name)), np.asarray(getattr(b, name))), name
         assert b.dt == Ts
+
+
+def test_sections_ss_with_a_gain_is_python_controls_series_bit_for_bit():
+    # continuous first- and second-order sections after a static gain, as the verification
+    # rebuilds a stored continuous controller (zpk_realization)
+    from lpv_hinf.lti.pole_zero import sections_ss
+
+    parts = [
+        (np.array([1.0]), np.array([1.0, 0.0])),  # integrator
+        (np.array([1.0, 30.0]), np.array([1.0, 2.0, 1e4])),  # lightly damped pair, one zero
+        (np.array([1.0, 0.4, 4e6]), np.array([1.0, 900.0, 2.5e5])),
+        (np.array([1.0, 7.0]), np.array([1.0, 3e3])),
+    ]
+    ref = control.ss([], [], [], [[2.5]])
+    for num, den in parts:
+        ref = control.series(ref, control.ss(control.tf(num, den)))
+    ref = control.ss(ref)
+    got = sections_ss(parts, gain=2.5)
+    for name in "ABCD":
+        assert np.array_equal(np.asarray(getattr(ref, name)), np.asarray(getattr(got, name))), name
+    assert got.isctime(strict=True) and ref.isctime(strict=True)

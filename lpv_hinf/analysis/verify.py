@@ -636,11 +636,12 @@ def zpk_realization(zeros: np.ndarray, poles: np.ndarray, gain: float) -> contro
         zs = assign_zeros(sections(z), ps)
     except ValueError:
         raise LpvHinfError("stored controller: the zeros cannot be paired with the poles") from None
-    sys = control.ss([], [], [], [[float(gain)]])
-    for pg, zg in zip(ps, zs):
-        num = np.real(np.poly(zg)) if zg.size else np.array([1.0])
-        sys = control.series(sys, control.ss(control.tf(num, np.real(np.poly(pg)))))
-    return control.ss(sys)
+    from ..lti.pole_zero import sections_ss  # python-control's series of ss(tf(section)), bit for bit
+
+    parts = [
+        (np.real(np.poly(zg)) if zg.size else np.ones(1), np.real(np.poly(pg))) for pg, zg in zip(ps, zs)
+    ]
+    return sections_ss(parts, gain=float(gain))
 
 
 def continuous_controller(table: ScheduleTable, loop: str, index: tuple[int, ...]) -> control.StateSpace:

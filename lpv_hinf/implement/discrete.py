@@ -26,9 +26,9 @@ import math
 import control
 import numpy as np
 import scipy.signal as sig
-import slycot
 
 from ..errors import LpvHinfError
+from ..lti.pole_zero import sections_ss
 from ..roots import assign_zeros, discrete_modulus, sections
 
 __all__ = [
@@ -167,86 +167,18 @@ def to_sos(Kd: control.LTI, *, n_sections: int | None = None) -> np.ndarray:
     return zpk_to_sos(z, p, k, float(Kt.dt), n_sections=n_sections)
 
 
-def _leading_trimmed(c: np.ndarray) -> np.ndarray:
-    """``c`` without its leading exact zeros (``[0.0]`` when all are zero), as python-control stores it."""
-    nz = np.flatnonzero(c)
-    return c[nz[0] :] if nz.size else np.zeros(1)
-
-
-def _common_denominator(b: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The arrays python-control hands to TD04AD for the SISO transfer function ``b / a``.
-
-    ``TransferFunction._common_den`` of python-control 0.10 for one input and one
-    output, step for step: leading zeros trimmed, zeros, poles and gain by
-    scipy's ``tf2zpk``, poles with an imaginary part below ``2 sqrt(eps)`` made
-    real, and both polynomials rebuilt from their roots with ``numpy.poly``.
-    tests/test_discrete.py checks the resulting realization against
-    ``control.ss(control.tf(b, a))`` bit for bit.
-    """
-    num, den = _leading_trimmed(b), _leading_trimmed(a)
-    if not np.any(num):
-        den = np.ones(1)
-    eps = np.finfo(float).eps
-    imag_tol = 2 * math.sqrt(eps)
-    if np.abs(num).max() <= eps:
-        z, p, k = np.array([], dtype=float), np.roots(den), 0.0
-    else:
-        z, p, k = sig.tf2zpk(num, den)
-    poles = [c.real if abs(c.imag) < imag_tol else c for c in p]
-    n = len(poles)
-    den_out = np.zeros((1, n + 1))
-    num_out = np.zeros((1, 1, n + 1))
-    if not n:
-        den_out[0, 0] = 1.0
-        num_out[0, 0, 0] = k
-    else:
-        den_out[0, : n + 1] = np.poly(poles).real
-        numpoly = k * np.atleast_1d(np.poly(list(z)))
-        if len(numpoly) > n + 1:
-            raise LpvHinfError("sos_ss: a section is not proper")
-        num_out[0, 0, n + 1 - len(numpoly) : n + 1] = numpoly.real
-    return num_out, den_out, np.array([n])
-
-
-def _section_matrices(row: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``(A, B, C, D)`` of one section by python-control's own conversion of a transfer
-    function (the common-denominator form handed to SLICOT TD04AD, a minimal
-    realization), without the model objects and the ``minreal`` that ``control.ss``
-    computes and discards."""
-    num, den, denorder = _common_denominator(row[:3], row[3:])
-    n, A, B, C, D = slycot.td04ad("C", 1, 1, denorder, den, num, tol=0)
-    return A[:n, :n], B[:n, :1], C[:1, :n], np.asarray(D, float).reshape(1, 1)
-
-
 def sos_ss(sos: np.ndarray, Ts: float) -> control.StateSpace:
     """State-space model of an sos cascade (one section after the other), exact in the roots.
 
     The matrices are those of ``control.series`` of ``control.ss(control.tf(section))``
-    over the sections, bit for bit (tests/test_discrete.py), assembled with the block
-    formulas of python-control's series connection and one model object at the end
-    (a tenth of the time: verification builds two controllers at each of hundreds of
-    mesh points).
+    over the sections, bit for bit (:func:`lpv_hinf.lti.pole_zero.sections_ss`; a
+    fraction of the time: verification builds two controllers at each of hundreds
+    of mesh points).
     """
-    A = B = C = D = None
-    for r in np.asarray(sos, float):
-        A2, B2, C2, D2 = _section_matrices(r)
-        if A is None:
-            A, B, C, D = A2, B2, C2, D2
-            continue
-        # control.series(sys, sec) = sec * sys (python-control's StateSpace.__mul__)
-        A = np.concatenate(
-            (
-                np.concatenate((A, np.zeros((A.shape[0], A2.shape[1]))), axis=1),
-                np.concatenate((B2 @ C, A2), axis=1),
-            ),
-            axis=0,
-        )
-        B = np.concatenate((B, B2 @ D), axis=0)
-        C = np.concatenate((D2 @ C, C2), axis=1)
-        D = D2 @ D
-    if A is None:
+    rows = np.asarray(sos, float)
+    if rows.shape[0] == 0:
         raise LpvHinfError("sos_ss: the sos array has no section")
-    return control.ss(A, B, C, D, Ts)
+    return sections_ss([(r[:3], r[3:]) for r in rows], Ts)
 
 
 def sos_to_tf(sos: np.ndarray, Ts: float) -> control.TransferFunction:

@@ -26,6 +26,7 @@ _MODULES: dict[str, tuple[str, ...]] = {
     "pole_zero": (
         "zpk",
         "from_zpk",
+        "sections_ss",
     ),
 }
 
