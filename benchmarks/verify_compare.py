@@ -6,8 +6,8 @@ Walks both documents together and reports every leaf that differs: a number
 whose relative difference ``|a - b| / max(|a|, |b|)`` exceeds ``--rtol`` (both
 zero, or both None, count as equal), any other value (text, booleans, None
 against a number) that is not equal, and keys or list entries present in only
-one of them.  Timings (``elapsed_s``) and the file paths (``table``) are left
-out.  Prints the worst relative difference per metric name (the last key of its
+one of them.  Timings (``elapsed_s``) and file paths (``table``, the moving
+cases' ``arm_path``) are left out.  Prints the worst relative difference per metric name (the last key of its
 path, list positions dropped) and exits 1 when anything differs beyond the
 tolerance, 0 otherwise.
 """
@@ -22,7 +22,8 @@ import sys
 from collections.abc import Iterator
 from typing import Any
 
-SKIP = {"elapsed_s", "table"}
+SKIP = {"elapsed_s", "table"}  # at the top level
+PATHS = {"arm_path"}  # anywhere: where the package is installed
 
 
 def _rel(a: float, b: float) -> float:
@@ -38,7 +39,7 @@ def differences(a: Any, b: Any, path: str = "") -> Iterator[tuple[str, float, An
     """``(path, relative difference, a, b)`` of every leaf; ``inf`` for a structural or exact mismatch."""
     if isinstance(a, dict) and isinstance(b, dict):
         for k in sorted(set(a) | set(b)):
-            if not path and k in SKIP:
+            if (not path and k in SKIP) or k in PATHS:
                 continue
             if k not in a or k not in b:
                 yield f"{path}/{k}", math.inf, a.get(k, "<missing>"), b.get(k, "<missing>")

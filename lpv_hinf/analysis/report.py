@@ -774,8 +774,69 @@ def _verification_arrays(result: VerifyResult) -> dict[str, np.ndarray]:
     return out
 
 
-def write_report(result: VerifyResult, directory: str | Path) -> dict[str, Any]:
+def _figure_task(
+    fn_name: str, args: tuple[Any, ...], names: tuple[str, ...]
+) -> tuple[Any, dict[str, bytes], list]:
+    """Draw one figure of the report (in a worker) into a temporary directory.
+
+    Returns what ``fn_name(*args, *paths)`` returned (paths as file names), the PNG
+    files' bytes by name and the notes it added to the result.
+    """
+    import tempfile
+
+    result = next((a for a in args if isinstance(a, VerifyResult)), None)
+    n0 = len(result.notes) if result is not None else 0
+    with tempfile.TemporaryDirectory() as tmp:
+        value = globals()[fn_name](*args, *(Path(tmp) / n for n in names))
+        files = {n: (Path(tmp) / n).read_bytes() for n in names if (Path(tmp) / n).is_file()}
+    if isinstance(value, Path):
+        value = value.name
+    elif isinstance(value, tuple):
+        value = tuple(v.name for v in value)
+    return value, files, (result.notes[n0:] if result is not None else [])
+
+
+def _draw_figures(result: VerifyResult, d: Path, executor: Any) -> list[Path]:
+    """Every figure of the report, in the page's order; on ``executor`` when given.
+
+    A worker returns the PNG bytes (written here, so a remote worker needs no access to
+    ``d``) and the notes its figure added; :data:`~lpv_hinf.analysis.plots.FIGURE_HOOKS`
+    run only for figures drawn in this process.
+    """
+    jobs: list[tuple[str, tuple[Any, ...], tuple[str, ...]]] = [
+        ("plot_heatmap", (result, stem, title, loop, field), (f"heat_{stem}.png",))
+        for stem, title, loop, field in HEATMAPS
+    ]
+    jobs.append(("plot_gamma", (result,), ("heat_gamma.png",)))
+    if result.mesh:
+        jobs.append(("plot_mesh", (result,), ("mesh_disk_margin.png",)))
+    jobs.append(("plot_worst", (result,), ("worst_bode.png", "worst_steps.png")))
+    for name, c in result.moving.get("cases", {}).items():
+        if "series" in c:
+            jobs.append(("plot_moving", (name, c), (f"moving_{name}.png",)))
+    if executor is None:
+        values = [globals()[fn](*args, *(d / n for n in names)) for fn, args, names in jobs]
+    else:
+        futures = [executor.submit(_figure_task, *job) for job in jobs]
+        values = []
+        for fut in futures:
+            value, files, notes = fut.result()
+            for n, data in files.items():
+                (d / n).write_bytes(data)
+            result.notes.extend(notes)
+            values.append(value)
+    figures: list[Path] = []
+    for v in values:
+        if v is not None:
+            figures += [d / Path(x).name for x in (v if isinstance(v, tuple) else (v,))]
+    return figures
+
+
+def write_report(result: VerifyResult, directory: str | Path, *, executor: Any = None) -> dict[str, Any]:
     """Write JSON, NPZ, PNG figures, the HTML page and the verified table copy into ``directory``.
+
+    ``executor`` (a ``concurrent.futures.Executor``, e.g. the one the checks ran on)
+    draws the figures in parallel; the files are the same either way.
 
     Returns
     -------
@@ -789,24 +850,13 @@ def write_report(result: VerifyResult, directory: str | Path) -> dict[str, Any]:
     d.mkdir(parents=True, exist_ok=True)
     jpath = d / "verify.json"
     jpath.write_text(json.dumps(result.to_json(), indent=1, allow_nan=False))
-    figures: list[Path] = []
-    for stem, title, loop, field in HEATMAPS:
-        figures.append(plot_heatmap(result, stem, title, loop, field, d / f"heat_{stem}.png"))
-    g = plot_gamma(result, d / "heat_gamma.png")
-    if g is not None:
-        figures.append(g)
-    if result.mesh:
-        figures.append(plot_mesh(result, d / "mesh_disk_margin.png"))
-    w = plot_worst(result, d / "worst_bode.png", d / "worst_steps.png")
-    if w is not None:
-        figures += list(w)
+    figures = _draw_figures(result, d, executor)
     npz = None
     cases = result.moving.get("cases", {})
     arrays: dict[str, np.ndarray] = {}
     for name, c in cases.items():
         if "series" not in c:
             continue
-        figures.append(plot_moving(name, c, d / f"moving_{name}.png"))
         for k, v in c["series"].items():
             arrays[f"{name}/{k}"] = np.asarray(v)
     if arrays:

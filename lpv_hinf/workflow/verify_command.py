@@ -63,7 +63,7 @@ def run_verify(
     )
     print(summary_text(result))
     if rdir is not None:
-        paths = write_report(result, rdir)
+        paths = write_report(result, rdir, executor=executor)
         if cache:
             (rdir / "baseline_cache.json").write_text(json.dumps(cache, indent=1))
         print(f"report: {paths['html']} (JSON {paths['json']}, {len(paths['figures'])} figures)")
