@@ -36,6 +36,7 @@ import importlib  # noqa: E402
 import importlib.util  # noqa: E402
 import io  # noqa: E402
 import json  # noqa: E402
+import math  # noqa: E402
 import platform  # noqa: E402
 import resource  # noqa: E402
 import subprocess  # noqa: E402
@@ -74,6 +75,7 @@ def _units(table_path: Path, before_pkg: Path, grid_every: int, mesh_every: int,
 
     np.seterr(all="ignore")
     sys.path.insert(0, str(REPO))
+    sys.path.insert(0, str(REPO / "benchmarks"))
     _load_alias(before_pkg, "lpv_hinf_before")
     impl = {
         "before": (
@@ -98,15 +100,16 @@ def _units(table_path: Path, before_pkg: Path, grid_every: int, mesh_every: int,
 
     def grid_unit(k, pt):
         V = impl[k][0]
-        rec, _ = V._grid_unit(ctx[k], pt)
+        rec, checks = V._grid_unit(ctx[k], pt)
         cont[(k, pt.index)] = (rec["f_ar_hz"], rec.get("continuous_metrics"))
+        return rec, checks
 
     def baseline_unit(k, pt):
         V, B = impl[k]
         V._BASELINE_MEMO.clear()
         B.tune_pi.cache_clear()
         far, cm = cont[(k, pt.index)]
-        V._baseline_unit(ctx[k], (pt, far, cm, {}))
+        return V._baseline_unit(ctx[k], (pt, far, cm, {}))
 
     stages = {
         "grid": (grid[::grid_every], n, grid_unit),
@@ -114,6 +117,24 @@ def _units(table_path: Path, before_pkg: Path, grid_every: int, mesh_every: int,
         "box": (pick, n, lambda k, pt: impl[k][0]._box_unit(ctx[k], pt)),
         "baseline": (pick, n, baseline_unit),
     }
+    from verify_compare import differences
+
+    def plain(x):
+        """A unit's result as JSON data (checks as dicts) for the comparison."""
+        if isinstance(x, (list, tuple)):
+            return [plain(v) for v in x]
+        if isinstance(x, dict):
+            return {str(a): plain(b) for a, b in x.items()}
+        if hasattr(x, "as_dict"):
+            return plain(x.as_dict())
+        if isinstance(x, float) and not math.isfinite(x):
+            return None
+        if isinstance(x, np.ndarray):
+            return plain(x.tolist())
+        if isinstance(x, (np.floating, np.integer, np.bool_)):
+            return plain(x.item())
+        return x
+
     for pt in pick:  # the baselines need the grid records of their points
         for k in impl:
             if (k, pt.index) not in cont:
@@ -121,15 +142,20 @@ def _units(table_path: Path, before_pkg: Path, grid_every: int, mesh_every: int,
     out = {}
     for name, (points, count, unit) in stages.items():
         cpu = {k: [] for k in impl}
+        worst = 0.0
         for pt in points:
+            got = {}
             for k in impl:
                 c0 = time.process_time()
-                unit(k, pt)
+                got[k] = unit(k, pt)
                 cpu[k].append(time.process_time() - c0)
+            rel = [r for _, r, _, _ in differences(plain(got["before"]), plain(got["after"]))]
+            worst = max([worst, *rel])
         row = {
             "sampled": len(points),
             "units": count,
             **{f"{k}_cpu_s_per_unit": float(np.mean(v)) for k, v in cpu.items()},
+            "max_relative_difference": worst,
         }
         row["ratio"] = row["before_cpu_s_per_unit"] / row["after_cpu_s_per_unit"]
         row["before_cpu_s_total"] = row["before_cpu_s_per_unit"] * count
@@ -138,7 +164,8 @@ def _units(table_path: Path, before_pkg: Path, grid_every: int, mesh_every: int,
         print(
             f"{name:9s} {len(points):3d} of {count:4d} units: before {row['before_cpu_s_per_unit']:.3f} s, "
             f"after {row['after_cpu_s_per_unit']:.3f} s CPU per unit (x{row['ratio']:.2f}); whole table "
-            f"{row['before_cpu_s_total']:.0f} -> {row['after_cpu_s_total']:.0f} s CPU",
+            f"{row['before_cpu_s_total']:.0f} -> {row['after_cpu_s_total']:.0f} s CPU; results differ by "
+            f"at most {row['max_relative_difference']:.1e} (relative)",
             flush=True,
         )
     return out
