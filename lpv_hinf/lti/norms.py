@@ -168,60 +168,36 @@ def _refine_peaks(
     """Largest sampled value of ``sigma`` in each bracket ``[lo_k, hi_k]``, zooming in on it.
 
     Every step samples each bracket at :data:`_REFINE_POINTS` equally spaced
-    frequencies and keeps the two intervals around the best sample.  The ends
-    and the middle of the new bracket are samples of the step before (the best
-    one and its neighbours): their values are kept, not recomputed, so a step
-    evaluates six new frequencies per bracket.  All brackets are evaluated in
-    one batch: ``sigma(om, k)`` gets frequencies ``om`` of shape ``(points, 1)``
-    and the index ``k`` of each one's bracket, and returns the values in that
-    shape.  A bracket is done when it is narrower than :data:`_REFINE_XTOL`
-    times its upper end, or when its samples differ by less than
-    :data:`_REFINE_VTOL` of their largest (near a smooth maximum the peak
-    exceeds the best sample by less than that spread).  The values returned are
-    attained (sampled at the frequencies returned), so each is a lower bound of
-    the peak in its bracket.
+    frequencies (all brackets in one batch: ``sigma(om, k)`` gets the frequencies
+    ``om`` of shape ``(brackets, points)`` and the brackets' indices ``k``, and
+    returns the values in that shape) and keeps the two intervals around the
+    best sample.  A bracket is done when it is narrower than
+    :data:`_REFINE_XTOL` times its upper end, or when its samples differ by
+    less than :data:`_REFINE_VTOL` of their largest (near a smooth maximum the
+    peak exceeds the best sample by less than that spread).  The values
+    returned are attained (sampled), so each is a lower bound of the peak in
+    its bracket.
     """
     lo, hi = np.array(lo, float), np.array(hi, float)
-    P = _REFINE_POINTS
-    mid = (P - 1) // 2
     best_v = np.full(lo.size, -np.inf)
     best_w = 0.5 * (lo + hi)
-    frac = np.linspace(0.0, 1.0, P)
+    frac = np.linspace(0.0, 1.0, _REFINE_POINTS)
     live = np.ones(lo.size, bool)
-    prev_om = np.zeros((lo.size, P))
-    prev_g = np.zeros((lo.size, P))
-    prev_j = np.full(lo.size, -1)  # best sample of the step before (-1: none yet)
     for _ in range(60):  # 4^20 > 1e12: the loop ends after at most about 20 steps
         idx = np.nonzero(live)[0]
         om = lo[idx, None] + (hi - lo)[idx, None] * frac[None, :]
-        g = np.empty(om.shape)
-        known = np.zeros(om.shape, bool)
-        for r, b in enumerate(idx):  # the samples the new bracket shares with the old one
-            jb = prev_j[b]
-            if jb < 0:
-                continue
-            if jb == 0:
-                pairs = ((0, 0), (P - 1, 1))
-            elif jb == P - 1:
-                pairs = ((0, P - 2), (P - 1, P - 1))
-            else:
-                pairs = ((0, jb - 1), (mid, jb), (P - 1, jb + 1))
-            for new, old in pairs:
-                om[r, new], g[r, new], known[r, new] = prev_om[b, old], prev_g[b, old], True
-        need = ~known
         with np.errstate(all="ignore"):
-            fresh = sigma(om[need][:, None], np.repeat(idx, need.sum(axis=1)))[:, 0]
-        g[need] = np.where(np.isfinite(fresh), fresh, -np.inf)
+            g = sigma(om, idx)
+        g = np.where(np.isfinite(g), g, -np.inf)
         j = np.argmax(g, axis=1)
         k = np.arange(idx.size)
         gj = g[k, j]
         better = gj > best_v[idx]
         best_v[idx] = np.where(better, gj, best_v[idx])
         best_w[idx] = np.where(better, om[k, j], best_w[idx])
-        step = (hi[idx] - lo[idx]) / (P - 1)
+        step = (hi[idx] - lo[idx]) / (_REFINE_POINTS - 1)
         lo[idx] = np.maximum(lo[idx], om[k, j] - step)
         hi[idx] = np.minimum(hi[idx], om[k, j] + step)
-        prev_om[idx], prev_g[idx], prev_j[idx] = om, g, j
         flat = gj - np.min(g, axis=1) <= _REFINE_VTOL * np.abs(gj)
         narrow = hi[idx] - lo[idx] <= _REFINE_XTOL * np.abs(hi[idx])
         live[idx[flat | narrow]] = False
