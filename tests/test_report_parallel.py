@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 from test_verify import cfg_file, make_table
 
 from lpv_hinf.analysis import verify as V
@@ -19,6 +20,7 @@ from lpv_hinf.analysis.report import write_report
 from lpv_hinf.workflow.executors import make_executor
 
 
+@pytest.mark.slow  # a verify run with the moving cases and two reports: ~20-35 s on 2 cores
 def test_figures_on_a_pool_are_the_in_process_ones(tmp_path, paper_axis):
     def flip(idx, s):  # one unstable point: the worst-point figures and the red cells are drawn
         if idx == (1, 0):
