@@ -28,6 +28,7 @@ import numpy as np
 import scipy.signal as sig
 
 from ..errors import LpvHinfError
+from ..lti.pole_zero import sections_ss
 from ..roots import assign_zeros, discrete_modulus, sections
 
 __all__ = [
@@ -167,12 +168,17 @@ def to_sos(Kd: control.LTI, *, n_sections: int | None = None) -> np.ndarray:
 
 
 def sos_ss(sos: np.ndarray, Ts: float) -> control.StateSpace:
-    """State-space model of an sos cascade (one section after the other), exact in the roots."""
-    sys = None
-    for r in np.asarray(sos, float):
-        sec = control.ss(control.tf(r[:3], r[3:], Ts))
-        sys = sec if sys is None else control.series(sys, sec)
-    return sys
+    """State-space model of an sos cascade (one section after the other), exact in the roots.
+
+    The matrices are those of ``control.series`` of ``control.ss(control.tf(section))``
+    over the sections, bit for bit (:func:`lpv_hinf.lti.pole_zero.sections_ss`; a
+    fraction of the time: verification builds two controllers at each of hundreds
+    of mesh points).
+    """
+    rows = np.asarray(sos, float)
+    if rows.shape[0] == 0:
+        raise LpvHinfError("sos_ss: the sos array has no section")
+    return sections_ss([(r[:3], r[3:]) for r in rows], Ts)
 
 
 def sos_to_tf(sos: np.ndarray, Ts: float) -> control.TransferFunction:

@@ -17,8 +17,10 @@ _MODULES: dict[str, tuple[str, ...]] = {
         "NormEstimate",
         "hinf_norm",
         "hinf_norm_checked",
+        "hinf_norms_checked",
         "hinf_norm_ab13dd",
         "peak_gain_sweep",
+        "peak_gain_sweeps",
         "hinf_level_certified",
         "is_stable",
         "spectral_abscissa",
@@ -26,6 +28,7 @@ _MODULES: dict[str, tuple[str, ...]] = {
     "pole_zero": (
         "zpk",
         "from_zpk",
+        "sections_ss",
     ),
 }
 

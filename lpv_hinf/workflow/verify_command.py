@@ -65,7 +65,7 @@ def run_verify(
     )
     print(summary_text(result))
     if rdir is not None:
-        paths = write_report(result, rdir)
+        paths = write_report(result, rdir, executor=executor)
         if cache:
             write_json(rdir / "baseline_cache.json", cache)
         print(f"report: {paths['html']} (JSON {paths['json']}, {len(paths['figures'])} figures)")
