@@ -286,13 +286,16 @@ def main(argv: list[str] | None = None) -> int:
         "command": "python benchmarks/lmi_speed.py " + " ".join(argv if argv is not None else sys.argv[1:]),
         "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
         "wall_time": time.perf_counter() - t0,
+        "load_average_at_end": list(os.getloadavg()),
     }
     (args.out / "lmi_speed.json").write_text(
         json.dumps({"meta": meta, "grid_points": grid, "lmi_gamma": gam, "hinfsyn_lmi": hs}, indent=1)
     )
     text = (
-        f"Command: `{meta['command']}`, {meta['date']}, {meta['wall_time']:.0f} s; shared 2-core machine "
-        "(other jobs running): read the ratios, not the absolute times.\n\n" + markdown(grid, gam, hs)
+        f"Command: `{meta['command']}`, {meta['date']}, {meta['wall_time']:.0f} s; load average at the end "
+        f"{meta['load_average_at_end'][0]:.1f} (1 min), {meta['load_average_at_end'][1]:.1f} (5 min) on "
+        f"{os.cpu_count()} cores: above about 1 other jobs shared the machine, so read the ratios, "
+        "not the absolute times.\n\n" + markdown(grid, gam, hs)
     )
     (args.out / "lmi_speed.md").write_text(text)
     print(text)
