@@ -34,17 +34,16 @@ for _k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import importlib  # noqa: E402
 import importlib.util  # noqa: E402
-import io  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import pickle  # noqa: E402
 import platform  # noqa: E402
-import subprocess  # noqa: E402
 import sys  # noqa: E402
-import tarfile  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
+
+from package_at import export_package, load_alias  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 BEFORE_REF = "5f0e86b"  # the last commit before the metrics speed-up
@@ -89,26 +88,6 @@ def capture(path: Path) -> None:
     path.write_bytes(pickle.dumps([(arrays(lp.sys), arrays(lp.L), lp.outputs, kw) for lp, kw in seen]))
 
 
-def _load_alias(pkg_dir: Path, name: str):
-    """Import the package in ``pkg_dir`` under the top-level name ``name`` (its imports are relative)."""
-    spec = importlib.util.spec_from_file_location(
-        name, pkg_dir / "__init__.py", submodule_search_locations=[str(pkg_dir)]
-    )
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def _export(ref: str, dest: Path) -> Path:
-    data = subprocess.run(
-        ["git", "-C", str(REPO), "archive", ref, "lpv_hinf"], check=True, capture_output=True
-    )
-    with tarfile.open(fileobj=io.BytesIO(data.stdout)) as tf:
-        tf.extractall(dest, filter="data")
-    return dest / "lpv_hinf"
-
-
 def measure(before_pkg: Path, loops_file: Path, repeats: int) -> dict:
     """Alternate the two implementations call by call (before, after, before, ...) in this process."""
     import control
@@ -117,7 +96,7 @@ def measure(before_pkg: Path, loops_file: Path, repeats: int) -> dict:
     import lpv_hinf.workflow.family as new_family
     from lpv_hinf.analysis.loops import ClosedLoop
 
-    _load_alias(before_pkg, "lpv_hinf_before")
+    load_alias(before_pkg, "lpv_hinf_before")
     old_metrics = importlib.import_module("lpv_hinf_before.analysis.metrics")
     old_family = importlib.import_module("lpv_hinf_before.workflow.family")
     old_loops = importlib.import_module("lpv_hinf_before.analysis.loops")
@@ -205,7 +184,7 @@ def main() -> None:
         tmp = Path(tmp)
         loops_file = tmp / "loops.pkl"
         capture(loops_file)
-        res = measure(_export(args.before, tmp / "before"), loops_file, args.repeats)
+        res = measure(export_package(args.before, tmp / "before"), loops_file, args.repeats)
     summary = {
         k: {
             "loop_metrics_median_s": float(np.median(res["loop_metrics_s"][k])),

@@ -34,40 +34,20 @@ for _k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import importlib  # noqa: E402
 import importlib.util  # noqa: E402
-import io  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import platform  # noqa: E402
 import resource  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
-import tarfile  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+from package_at import export_package, load_alias  # noqa: E402
+
 REPO = Path(__file__).resolve().parents[1]
 BEFORE_REF = "bff86c6"  # the last commit before the verify speed-up
-
-
-def _export(ref: str, dest: Path) -> Path:
-    data = subprocess.run(
-        ["git", "-C", str(REPO), "archive", ref, "lpv_hinf"], check=True, capture_output=True
-    )
-    with tarfile.open(fileobj=io.BytesIO(data.stdout)) as tf:
-        tf.extractall(dest, filter="data")
-    return dest / "lpv_hinf"
-
-
-def _load_alias(pkg_dir: Path, name: str):
-    """Import the package in ``pkg_dir`` under the top-level name ``name`` (its imports are relative)."""
-    spec = importlib.util.spec_from_file_location(
-        name, pkg_dir / "__init__.py", submodule_search_locations=[str(pkg_dir)]
-    )
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _units(table_path: Path, before_pkg: Path, grid_every: int, mesh_every: int, picks: int) -> dict:
@@ -76,7 +56,7 @@ def _units(table_path: Path, before_pkg: Path, grid_every: int, mesh_every: int,
     np.seterr(all="ignore")
     sys.path.insert(0, str(REPO))
     sys.path.insert(0, str(REPO / "benchmarks"))
-    _load_alias(before_pkg, "lpv_hinf_before")
+    load_alias(before_pkg, "lpv_hinf_before")
     impl = {
         "before": (
             importlib.import_module("lpv_hinf_before.analysis.verify"),
@@ -214,7 +194,7 @@ def main() -> None:
     }
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        before_pkg = _export(args.before, tmp / "before")
+        before_pkg = export_package(args.before, tmp / "before")
         doc["units"] = _units(args.table, before_pkg, args.grid_every, args.mesh_every, args.picks)
         if not args.units_only:
             runs: dict[str, list] = {"before": [], "after": []}
