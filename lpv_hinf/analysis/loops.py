@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
+from ..lti.pole_zero import series_matrices
 from ..model.axis import AxisParameters, axis_ss
 
 __all__ = ["timebase", "ClosedLoop", "close_loop", "velocity_loop", "position_plant", "position_loop", "zoh"]
@@ -147,19 +148,7 @@ def _close(P: Matrices, C: Matrices, F: Matrices | None) -> tuple[Matrices, Matr
     if F is not None:
         A, B, Cc_all, D_all = _prefix_reference(A, B, Cc_all, D_all, F)
     # L = control.series(C, G1) = G1 * C with G1 = (Ap, bu, c1, du[:1]) (python-control's __mul__)
-    g_b, g_c, g_d = bu, c1, du[:1]
-    Ac2, Bc2, Cc2, Dc2 = C
-    LA = np.concatenate(
-        (
-            np.concatenate((Ac2, np.zeros((Ac2.shape[0], Ap.shape[1]))), axis=1),
-            np.concatenate((g_b @ Cc2, Ap), axis=1),
-        ),
-        axis=0,
-    )
-    LB = np.concatenate((Bc2, g_b @ Dc2), axis=0)
-    LC = np.concatenate((g_d @ Cc2, g_c), axis=1)
-    LD = g_d @ Dc2
-    return (A, B, Cc_all, D_all), (LA, LB, LC, LD)
+    return (A, B, Cc_all, D_all), series_matrices(C, (Ap, bu, c1, du[:1]))
 
 
 def _prefix_reference(

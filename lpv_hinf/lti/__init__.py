@@ -29,6 +29,7 @@ _MODULES: dict[str, tuple[str, ...]] = {
         "zpk",
         "from_zpk",
         "sections_ss",
+        "series_matrices",
     ),
 }
 

@@ -16,7 +16,10 @@ import slycot
 
 from ..errors import LpvHinfError
 
-__all__ = ["zpk", "from_zpk", "sections_ss"]
+__all__ = ["zpk", "from_zpk", "sections_ss", "series_matrices"]
+
+#: ``(A, B, C, D)`` of a state-space model
+Matrices = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
 def zpk(K: control.LTI) -> tuple[np.ndarray, np.ndarray, float]:
@@ -84,6 +87,25 @@ def _section_matrices(b: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndar
     return A[:n, :n], B[:n, :1], C[:1, :n], np.asarray(D, float).reshape(1, 1)
 
 
+def series_matrices(first: Matrices, second: Matrices) -> Matrices:
+    """``(A, B, C, D)`` of ``first`` followed by ``second`` (the output of ``first`` drives ``second``).
+
+    The block formulas of python-control's ``control.series(first, second)`` (its
+    ``StateSpace.__mul__``: states of ``first`` first), so the matrices are the same bit
+    for bit, without building model objects.
+    """
+    A1, B1, C1, D1 = first
+    A2, B2, C2, D2 = second
+    A = np.concatenate(
+        (
+            np.concatenate((A1, np.zeros((A1.shape[0], A2.shape[1]))), axis=1),
+            np.concatenate((B2 @ C1, A2), axis=1),
+        ),
+        axis=0,
+    )
+    return A, np.concatenate((B1, B2 @ D1), axis=0), np.concatenate((D2 @ C1, C2), axis=1), D2 @ D1
+
+
 def sections_ss(
     sections: Sequence[tuple[np.ndarray, np.ndarray]], dt: float = 0, *, gain: float | None = None
 ) -> control.StateSpace:
@@ -113,17 +135,7 @@ def sections_ss(
         if A is None:
             A, B, C, D = A2, B2, C2, D2
             continue
-        # control.series(sys, sec) = sec * sys (python-control's StateSpace.__mul__)
-        A = np.concatenate(
-            (
-                np.concatenate((A, np.zeros((A.shape[0], A2.shape[1]))), axis=1),
-                np.concatenate((B2 @ C, A2), axis=1),
-            ),
-            axis=0,
-        )
-        B = np.concatenate((B, B2 @ D), axis=0)
-        C = np.concatenate((D2 @ C, C2), axis=1)
-        D = D2 @ D
+        A, B, C, D = series_matrices((A, B, C, D), (A2, B2, C2, D2))
     if A is None:
         raise LpvHinfError("sections_ss: no section and no gain")
     return control.ss(A, B, C, D, dt)
