@@ -191,11 +191,6 @@ def _fmt(x: float | None) -> str:
     return f"{x:.4g}"
 
 
-def _num(x: Any) -> Any:
-    """A number as a JSON value (``"inf"``/``"-inf"``, NaN as ``None``; :mod:`lpv_hinf.jsonfile`)."""
-    return json_value(x)
-
-
 #: The relations a check can state between its value and its limit.
 RELATIONS = ("<=", ">=", "stable")
 
@@ -338,11 +333,13 @@ class Check:
         return describe_check(self.name, self.where(), self.value, self.limit, self.relation, self.note)
 
     def as_dict(self) -> dict[str, Any]:
+        """The check as JSON values: value and limit spelled by :func:`~lpv_hinf.jsonfile.json_value`
+        (so two dicts of one failed NaN check compare equal)."""
         return {
             "name": self.name,
             "point": None if self.point is None else self.point.as_dict(),
-            "value": _num(self.value),
-            "limit": _num(self.limit),
+            "value": json_value(self.value),
+            "limit": json_value(self.limit),
             "relation": self.relation,
             "passed": self.passed,
             "informational": self.informational,
