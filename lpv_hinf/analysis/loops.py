@@ -93,9 +93,28 @@ def close_loop(
         Inputs ``[r, d, n]``; outputs ``P's outputs + [u]``.
     """
     Pm = _matrices(P)
-    sys_m, L_m = _close(Pm[:4], _matrices(C)[:4], None if prefilter is None else _matrices(prefilter)[:4])
-    dt = Pm[4]
-    return ClosedLoop(sys=control.ss(*sys_m, dt), L=control.ss(*L_m, dt), outputs=tuple(out_names) + ("u",))
+    return _closed_loop(Pm[:4], C, prefilter, Pm[4], tuple(out_names) + ("u",))
+
+
+def _dt(Ts: float | None) -> float:
+    """python-control's time base of a loop sampled at ``Ts`` (0: continuous)."""
+    return Ts if Ts is not None else 0
+
+
+def _prefilter_matrices(prefilter: control.LTI | None) -> Matrices | None:
+    return None if prefilter is None else _matrices(prefilter)[:4]
+
+
+def _closed_loop(
+    G: Matrices,
+    controller: control.LTI,
+    prefilter: control.LTI | None,
+    dt: float,
+    outputs: tuple[str, ...],
+) -> ClosedLoop:
+    """The loop :func:`_close` builds, as python-control models with time base ``dt``."""
+    sys_m, L_m = _close(G, _matrices(controller)[:4], _prefilter_matrices(prefilter))
+    return ClosedLoop(sys=control.ss(*sys_m, dt), L=control.ss(*L_m, dt), outputs=outputs)
 
 
 def _close(P: Matrices, C: Matrices, F: Matrices | None) -> tuple[Matrices, Matrices]:
@@ -231,14 +250,7 @@ def velocity_loop(
     must be discrete at that sample time.
     """
     G = _with_disturbance(_axis_matrices(axis, Ts))
-    F = None if prefilter is None else _matrices(prefilter)[:4]
-    sys_m, L_m = _close(G, _matrices(Cv)[:4], F)
-    dt = Ts if Ts is not None else 0
-    return ClosedLoop(
-        sys=control.ss(*sys_m, dt),
-        L=control.ss(*L_m, dt),
-        outputs=("motor_velocity", "link_velocity", "u"),
-    )
+    return _closed_loop(G, Cv, prefilter, _dt(Ts), ("motor_velocity", "link_velocity", "u"))
 
 
 def _position_plant_matrices(
@@ -247,7 +259,7 @@ def _position_plant_matrices(
     Ga, Gb, Gc, Gd = _with_disturbance(_position_axis_matrices(axis, Ts))
     # inner loop: u = Cv (omega_ref - omega_m): measured output is row 2
     order = [2, 0, 1, 3]
-    F = None if velocity_prefilter is None else _matrices(velocity_prefilter)[:4]
+    F = _prefilter_matrices(velocity_prefilter)
     (A, B, C, D), _ = _close((Ga, Gb, Gc[order], Gd[order]), _matrices(Cv)[:4], F)
     order = [1, 2, 0, 3, 4]  # theta_m, theta_l, omega_m, omega_l, i
     return A, B[:, :2], C[order], D[:, :2][order]  # inputs [omega_ref, d]
@@ -267,9 +279,7 @@ def position_plant(
     time the axis is discretized by ZOH with the position states included,
     so the sampled positions are exact.
     """
-    return control.ss(
-        *_position_plant_matrices(axis, Cv, Ts, velocity_prefilter), Ts if Ts is not None else 0
-    )
+    return control.ss(*_position_plant_matrices(axis, Cv, Ts, velocity_prefilter), _dt(Ts))
 
 
 def position_loop(
@@ -288,11 +298,5 @@ def position_loop(
     passes through ``velocity_prefilter``.
     """
     Pp = _position_plant_matrices(axis, Cv, Ts, velocity_prefilter)
-    F = None if prefilter is None else _matrices(prefilter)[:4]
-    sys_m, L_m = _close(Pp, _matrices(Cp)[:4], F)
-    dt = Ts if Ts is not None else 0
-    return ClosedLoop(
-        sys=control.ss(*sys_m, dt),
-        L=control.ss(*L_m, dt),
-        outputs=("motor_position", "link_position", "motor_velocity", "link_velocity", "current", "u"),
-    )
+    outputs = ("motor_position", "link_position", "motor_velocity", "link_velocity", "current", "u")
+    return _closed_loop(Pp, Cp, prefilter, _dt(Ts), outputs)
