@@ -303,11 +303,13 @@ def _uniform_run(
     Pr, Gr = _affine_power(Phi, Gam, r)
     X = np.empty((q + 1, n, m))  # block starts x_0, x_r, x_2r, ...
     X[0] = x0
+    starts = list(X)  # views: each step written in place, no temporaries
     for k in range(q):
-        X[k + 1] = Pr @ X[k] + Gr
-    # y_{k r + j} = C Phi^j x_{k r} + C S_j for j = 0..r-1, k = 0..q
-    Y = np.tensordot(CP, X, axes=([2], [1]))  # (r, p, q + 1, m)
-    Y = Y.transpose(2, 0, 1, 3) + CS[None]  # (q + 1, r, p, m)
+        np.matmul(Pr, starts[k], out=starts[k + 1])
+        np.add(starts[k + 1], Gr, out=starts[k + 1])
+    # y_{k r + j} = C Phi^j x_{k r} + C S_j for j = 0..r-1, k = 0..q: one batched product,
+    # already in the order (k, j) of the samples
+    Y = np.matmul(CP.reshape(r * p, n)[None], X).reshape(q + 1, r, p, m) + CS[None]
     Y = Y.reshape((q + 1) * r, p, m)[1 : count + 1]
     kq, j = divmod(count, r)  # the state after the last step, for a following run
     Pj, Gj = _affine_power(Phi, Gam, j)
