@@ -23,7 +23,7 @@ from __future__ import annotations
 import base64
 import html
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -359,6 +359,7 @@ def _heat(
                 if mark is None
                 else {"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.85},
                 zorder=4,
+                in_layout=False,  # inside its cell: the layout need not measure it
             )
     note = (
         f"\nred: {len(cell_marks)} failed cell(s) (FAIL = this check, UNSTABLE = loop)" if cell_marks else ""
@@ -794,12 +795,16 @@ def _figure_task(
     return value, files, (result.notes[n0:] if result is not None else [])
 
 
-def _draw_figures(result: VerifyResult, d: Path, executor: Any) -> list[Path]:
+def _draw_figures(
+    result: VerifyResult, d: Path, executor: Any, meanwhile: Callable[[], Any] | None = None
+) -> list[Path]:
     """Every figure of the report, in the page's order; on ``executor`` when given.
 
     A worker returns the PNG bytes (written here, so a remote worker needs no access to
     ``d``) and the notes its figure added; :data:`~lpv_hinf.analysis.plots.FIGURE_HOOKS`
-    run only for figures drawn in this process.
+    run only for figures drawn in this process.  ``meanwhile`` runs here before the
+    figures are collected (before they are drawn when there is no executor), so it sees
+    the result without the figures' notes either way.
     """
     jobs: list[tuple[str, tuple[Any, ...], tuple[str, ...]]] = [
         ("plot_heatmap", (result, stem, title, loop, field), (f"heat_{stem}.png",))
@@ -813,9 +818,13 @@ def _draw_figures(result: VerifyResult, d: Path, executor: Any) -> list[Path]:
         if c.series is not None:
             jobs.append(("plot_moving", (name, c), (f"moving_{name}.png",)))
     if executor is None:
+        if meanwhile is not None:
+            meanwhile()
         values = [globals()[fn](*args, *(d / n for n in names)) for fn, args, names in jobs]
     else:
         futures = [executor.submit(_figure_task, *job) for job in jobs]
+        if meanwhile is not None:
+            meanwhile()  # while the workers draw
         values = []
         for fut in futures:
             value, files, notes = fut.result()
@@ -846,8 +855,8 @@ def write_report(result: VerifyResult, directory: str | Path, *, executor: Any =
 
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
-    jpath = write_json(d / "verify.json", result.to_json())
-    figures = _draw_figures(result, d, executor)
+    jpath = d / "verify.json"
+    figures = _draw_figures(result, d, executor, lambda: write_json(jpath, result.to_json()))
     npz = None
     arrays: dict[str, np.ndarray] = {}
     for name, c in result.moving_cases.items():
