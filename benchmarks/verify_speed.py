@@ -81,7 +81,10 @@ def _units(table_path: Path, before_pkg: Path, grid_every: int, mesh_every: int,
     def grid_unit(k, pt):
         V = impl[k][0]
         rec, checks = V._grid_unit(ctx[k], pt)
-        cont[(k, pt.index)] = (rec["f_ar_hz"], rec.get("continuous_metrics"))
+        if isinstance(rec, dict):  # before the typed records (analysis/verify_records.py)
+            cont[(k, pt.index)] = (rec["f_ar_hz"], rec.get("continuous_metrics"))
+        else:
+            cont[(k, pt.index)] = (rec.f_ar_hz, rec.continuous_metrics)
         return rec, checks
 
     def baseline_unit(k, pt):
