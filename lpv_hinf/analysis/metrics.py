@@ -554,6 +554,56 @@ def _feedback_peaks(L: control.StateSpace) -> tuple[float, float, float]:
     return es.value, et.value, dm
 
 
+def _driven_states(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Indices of the states an input ``b`` reaches through the nonzero pattern of ``A``.
+
+    The others (e.g. a reference prefilter's, seen from the noise input) are exactly
+    uncoupled from that input, so dropping them leaves its transfer functions unchanged.
+    """
+    reach = np.any(b != 0.0, axis=1)
+    coupled = A != 0.0
+    while True:
+        more = reach | np.any(coupled[:, reach], axis=1)
+        if np.array_equal(more, reach):
+            return np.flatnonzero(reach)
+        reach = more
+
+
+def _feedback_figures(
+    loop: ClosedLoop, current_output: str, nyquist: float | None
+) -> tuple[float, float, float, float]:
+    """``(||S||_inf, ||T||_inf, disk margin, noise gain)`` of a loop, from its noise input.
+
+    The noise ``n`` on the measured output ``y_1`` enters like ``-r`` before the
+    prefilter, so ``n -> y_1`` is ``-T``: ``S = 1 + (n -> y_1)``, ``T = -(n -> y_1)``,
+    ``S - T = 1 + 2 (n -> y_1)`` and ``n -> current`` is the noise gain's ``-C S``.  These
+    are output channels of one system (the closed loop restricted to the states the noise
+    drives), whose norms :func:`~lpv_hinf.lti.norms.hinf_norms_checked` computes from one
+    decomposition, AB13DD and the sweep on each channel.  The transfer functions are those
+    of :func:`_sens` of the loop gain ``L`` and of :func:`noise_gain`.  A continuous loop
+    evaluated up to ``nyquist`` gets its noise gain from :func:`noise_gain` (only the
+    frequencies up to ``nyquist`` count there; ``S`` and ``T`` count all).
+    """
+    sys = loop.sys
+    A, B, C, D = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
+    keep = _driven_states(A, B[:, 2:3])
+    A, b, C = A[np.ix_(keep, keep)], B[keep, 2:3], C[:, keep]
+    c1, d1 = C[:1], float(D[0, 2])
+    io = loop.index(current_output)
+    rows = [c1, -c1, 2.0 * c1, C[io : io + 1]]
+    ds = [1.0 + d1, -d1, 1.0 + 2.0 * d1, float(D[io, 2])]
+    separate = not sys.isdtime(strict=True) and nyquist is not None
+    if separate:
+        rows, ds = rows[:3], ds[:3]
+    est = hinf_norms_checked(
+        control.ss(A, b, np.vstack(rows), np.array(ds).reshape(-1, 1), timebase(sys)),
+        [[k] for k in range(len(rows))],
+    )
+    dm = 2.0 / est[2].value if est[2].value > 0 else math.inf
+    ng = noise_gain(loop, current_output, max_frequency=nyquist) if separate else est[3].value
+    return est[0].value, est[1].value, dm, ng
+
+
 def disk_margin(L: control.StateSpace) -> float:
     """Balanced (skew 0) disk margin ``alpha = 2 / ||S - T||_inf`` of a SISO loop.
 
@@ -681,7 +731,7 @@ def loop_metrics(
     current_peak = float(np.max(np.abs(y[loop.index(current_output)])))
     dc = control.dcgain(control.ss(sys.A, sys.B[:, :1], sys.C[im : im + 1], sys.D[im : im + 1, :1], sys.dt))
     sse = abs(1.0 - float(np.real(dc)))
-    s_peak, t_peak, dm = _feedback_peaks(loop.L)
+    s_peak, t_peak, dm, ng = _feedback_figures(loop, current_output, nyquist)
     gm, pm = classical_margins(loop.L)
     ld = _load_from_response(
         loop, t_ld, y_ld, load_error_output, twist_outputs or ("motor_velocity", "link_velocity")
@@ -701,7 +751,7 @@ def loop_metrics(
         load_iae=ld.iae,
         load_link_peak=ld.link_peak,
         load_rings=ld.rings,
-        noise_gain=noise_gain(loop, current_output, max_frequency=nyquist),
+        noise_gain=ng,
         slowest_time_constant=tau,
         load_peak=ld.peak,
         load_recovery_time=ld.recovery_time,
