@@ -61,41 +61,38 @@ def test_mimo_channels_match_the_previous_sweep(seed):
             assert pk == pytest.approx(peak_gain_sweep(alone)[0], rel=1e-12)
 
 
-@pytest.mark.parametrize("k", range(4), ids=KINDS)
-def test_feedback_figures_from_the_noise_input_match_the_loop_gain(k):
-    # S, T and S - T of the closed loop seen from the noise input against the previous
-    # route (the same three channels of S = 1/(1 + L) from the loop gain L), and the noise
-    # gain against the reference sweep of the loop's own noise -> current channel: the same
-    # transfer functions in other realizations, so equal to the accuracy of the norms
-    from lpv_hinf.analysis.metrics import _feedback_figures, noise_gain
+@pytest.mark.parametrize("Ts", [None, 5e-4], ids=["continuous", "discrete"])
+@pytest.mark.parametrize("loop_name", ["velocity", "position"])
+def test_the_noise_gain_as_a_fourth_channel_of_the_sensitivity_system(paper_axis, loop_name, Ts):
+    # the drive current in the coordinates of L (ClosedLoop.L_outputs) as a fourth output of
+    # S's system: S, T and the disk margin exactly as without it, and the noise gain equal to
+    # the reference sweep of the loop's own noise -> current channel of loop.sys (another
+    # realization of the same transfer function), with prefilters in both loops
+    from lpv_hinf.analysis.baseline import pi_controller
+    from lpv_hinf.analysis.loops import position_loop, velocity_loop
+    from lpv_hinf.analysis.metrics import _feedback_figures
+    from lpv_hinf.implement.discrete import discretize, sos_ss
 
-    loop, _ = PAPER[k]
-    current = "u" if k < 2 else "current"
-    s, t, dm, ng = _feedback_figures(loop, current, None)
-    s0, t0, dm0 = _feedback_peaks(loop.L)
-    assert s == pytest.approx(s0, rel=1e-8) and t == pytest.approx(t0, rel=1e-8)
-    assert dm == pytest.approx(dm0, rel=1e-8)
-    sys = loop.sys
+    Cv, Cp = pi_controller(0.8, 4.0), control.ss([], [], [], [[12.0]])
+    F = control.ss(control.tf([1.0], [0.02, 1.0]) * control.tf([1.0], [0.01, 1.0]))
+    if Ts is not None:
+        Cv, Cp, F = (sos_ss(discretize(control.tf(m), Ts), Ts) for m in (Cv, Cp, F))
+    if loop_name == "velocity":
+        loop, current = velocity_loop(paper_axis, Cv, Ts=Ts, prefilter=F), "u"
+    else:
+        loop, current = position_loop(paper_axis, Cv, Cp, Ts=Ts, prefilter=F, velocity_prefilter=F), "current"
     io = loop.index(current)
+    s, t, dm, ng = _feedback_figures(loop.L, (loop.L_outputs[0][io], loop.L_outputs[1][io]))
+    assert (s, t, dm) == _feedback_peaks(loop.L)
+    sys = loop.sys
     ch = control.ss(sys.A, sys.B[:, 2:3], sys.C[io : io + 1], sys.D[io : io + 1, 2:3], sys.dt)
     assert ng == pytest.approx(ref.ref_hinf_norm(ch), rel=1e-7)
-    if not sys.isdtime(strict=True):  # only frequencies up to a Nyquist count for the noise
-        nyq = 0.5 * float(np.max(np.abs(np.linalg.eigvals(np.asarray(sys.A)))))
-        s1, t1, dm1, ng1 = _feedback_figures(loop, current, nyq)
-        assert (s1, t1, dm1) == (s, t, dm)
-        assert ng1 == noise_gain(loop, current, max_frequency=nyq)
+    # every output of the loop in L's coordinates: the same response to the noise
+    S, _ = _sens(loop.L)
+    C, D = loop.L_outputs
+    Cs, Ds = np.asarray(S.C), np.asarray(S.D)
+    sig = control.ss(S.A, S.B, C + D @ Cs, D @ Ds, S.dt)
+    x = np.exp(1j * np.array([0.3, 2.0, 40.0, 600.0]) * Ts) if Ts else 1j * np.array([0.3, 2.0, 40.0, 600.0])
+    noise_to_all = control.ss(sys.A, sys.B[:, 2:3], sys.C, sys.D[:, 2:3], sys.dt)
+    np.testing.assert_allclose(-sig(x)[:, 0, :], noise_to_all(x)[:, 0, :], rtol=1e-8, atol=1e-12)
 
-
-def test_a_prefilter_does_not_reach_the_feedback_figures(paper_axis):
-    # the reference prefilter's states are not driven by the noise: they are dropped
-    # exactly, and the figures are those of the loop without the prefilter
-    from lpv_hinf.analysis.baseline import pi_controller
-    from lpv_hinf.analysis.loops import velocity_loop
-    from lpv_hinf.analysis.metrics import _driven_states, _feedback_figures
-
-    Cv = pi_controller(0.8, 4.0)
-    F = control.ss(control.tf([1.0], [0.02, 1.0]) * control.tf([1.0], [0.01, 1.0]))
-    plain, filtered = velocity_loop(paper_axis, Cv), velocity_loop(paper_axis, Cv, prefilter=F)
-    A, B = np.asarray(filtered.sys.A), np.asarray(filtered.sys.B)
-    assert _driven_states(A, B[:, 2:3]).tolist() == list(range(plain.sys.nstates))
-    assert _feedback_figures(filtered, "u", None) == _feedback_figures(plain, "u", None)

@@ -35,12 +35,16 @@ class ClosedLoop:
     ``L`` is the loop transfer function (broken at the controller output), in
     the same time domain as ``sys``.  The reference passes through the
     prefilter; the noise does not, so noise-to-``u`` is ``-C S`` whatever the
-    prefilter.
+    prefilter.  ``L_outputs`` (optional) is ``(C, D)``: every output of ``sys``,
+    in the order of ``outputs``, as ``C x_L + D e`` of the state ``x_L`` of
+    ``L``'s realization and its input ``e`` (the controller's input), so a
+    closed loop realized from ``L`` can show them too.
     """
 
     sys: control.StateSpace
     L: control.StateSpace
     outputs: tuple[str, ...]
+    L_outputs: tuple[np.ndarray, np.ndarray] | None = None
 
     def index(self, name: str) -> int:
         return self.outputs.index(name)
@@ -113,8 +117,26 @@ def _closed_loop(
     outputs: tuple[str, ...],
 ) -> ClosedLoop:
     """The loop :func:`_close` builds, as python-control models with time base ``dt``."""
-    sys_m, L_m = _close(G, _matrices(controller)[:4], _prefilter_matrices(prefilter))
-    return ClosedLoop(sys=control.ss(*sys_m, dt), L=control.ss(*L_m, dt), outputs=outputs)
+    C = _matrices(controller)[:4]
+    sys_m, L_m = _close(G, C, _prefilter_matrices(prefilter))
+    return ClosedLoop(
+        sys=control.ss(*sys_m, dt), L=control.ss(*L_m, dt), outputs=outputs, L_outputs=_outputs_of_L(G, C)
+    )
+
+
+def _outputs_of_L(P: Matrices, C: Matrices) -> tuple[np.ndarray, np.ndarray]:
+    """The plant's outputs and ``u`` as ``C x_L + D e`` in the coordinates of ``L = series(C, P[u -> y1])``.
+
+    ``x_L = [x_C; x_P]`` (the controller's states first, as :func:`series_matrices`);
+    ``u = C_C x_C + D_C e`` and ``y = C_P x_P + D_P[:, u] u`` (the disturbance input aside).
+    """
+    Cp, Dp = P[2], P[3]
+    Cc = C[2].reshape(1, -1)
+    Dc = float(np.asarray(C[3]).reshape(()))
+    du = Dp[:, :1]
+    Cy = np.hstack([du @ Cc, Cp])
+    Cu = np.hstack([Cc, np.zeros((1, Cp.shape[1]))])
+    return np.vstack([Cy, Cu]), np.vstack([du * Dc, [[Dc]]])
 
 
 def _close(P: Matrices, C: Matrices, F: Matrices | None) -> tuple[Matrices, Matrices]:

@@ -545,63 +545,36 @@ def _feedback_peaks(L: control.StateSpace) -> tuple[float, float, float]:
     decomposition (AB13DD still on each channel's own realization, the same
     matrices as ``hinf_norm(S)``, ``hinf_norm(T)`` and :func:`disk_margin`).
     """
-    S, T = _sens(L)
-    Cs, Ds = np.asarray(S.C, float), np.asarray(S.D, float)
-    C3 = np.vstack([Cs, np.asarray(T.C, float), 2 * Cs])
-    D3 = np.vstack([Ds, np.asarray(T.D, float), 2 * Ds - 1.0])
-    es, et, ed = hinf_norms_checked(control.ss(S.A, S.B, C3, D3, timebase(S)), [[0], [1], [2]])
-    dm = 2.0 / ed.value if ed.value > 0 else math.inf
-    return es.value, et.value, dm
-
-
-def _driven_states(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Indices of the states an input ``b`` reaches through the nonzero pattern of ``A``.
-
-    The others (e.g. a reference prefilter's, seen from the noise input) are exactly
-    uncoupled from that input, so dropping them leaves its transfer functions unchanged.
-    """
-    reach = np.any(b != 0.0, axis=1)
-    coupled = A != 0.0
-    while True:
-        more = reach | np.any(coupled[:, reach], axis=1)
-        if np.array_equal(more, reach):
-            return np.flatnonzero(reach)
-        reach = more
+    return _feedback_figures(L)[:3]
 
 
 def _feedback_figures(
-    loop: ClosedLoop, current_output: str, nyquist: float | None
-) -> tuple[float, float, float, float]:
-    """``(||S||_inf, ||T||_inf, disk margin, noise gain)`` of a loop, from its noise input.
+    L: control.StateSpace, output: tuple[np.ndarray, np.ndarray] | None = None
+) -> tuple[float, ...]:
+    """:func:`_feedback_peaks`, and with ``output`` the peak gain of one more channel of ``S``'s system.
 
-    The noise ``n`` on the measured output ``y_1`` enters like ``-r`` before the
-    prefilter, so ``n -> y_1`` is ``-T``: ``S = 1 + (n -> y_1)``, ``T = -(n -> y_1)``,
-    ``S - T = 1 + 2 (n -> y_1)`` and ``n -> current`` is the noise gain's ``-C S``.  These
-    are output channels of one system (the closed loop restricted to the states the noise
-    drives), whose norms :func:`~lpv_hinf.lti.norms.hinf_norms_checked` computes from one
-    decomposition, AB13DD and the sweep on each channel.  The transfer functions are those
-    of :func:`_sens` of the loop gain ``L`` and of :func:`noise_gain`.  A continuous loop
-    evaluated up to ``nyquist`` gets its noise gain from :func:`noise_gain` (only the
-    frequencies up to ``nyquist`` count there; ``S`` and ``T`` count all).
+    ``output = (c, d)`` is a signal ``c x_L + d e`` of the loop in the coordinates of
+    ``L`` (``x_L`` its state, ``e`` its input: the controller's input), e.g. the drive
+    current (:attr:`~lpv_hinf.analysis.loops.ClosedLoop.L_outputs`).  With the loop
+    closed, ``e = S v`` for an input ``v`` added to ``e`` (the noise enters so, with
+    ``v = -n``), so the signal is the fourth channel ``(c + d C_S) x + d D_S v`` of
+    the same system and its norm (the noise gain ``||C S||_inf`` for the drive
+    current) comes from the same decomposition; the first three are unchanged.
     """
-    sys = loop.sys
-    A, B, C, D = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
-    keep = _driven_states(A, B[:, 2:3])
-    A, b, C = A[np.ix_(keep, keep)], B[keep, 2:3], C[:, keep]
-    c1, d1 = C[:1], float(D[0, 2])
-    io = loop.index(current_output)
-    rows = [c1, -c1, 2.0 * c1, C[io : io + 1]]
-    ds = [1.0 + d1, -d1, 1.0 + 2.0 * d1, float(D[io, 2])]
-    separate = not sys.isdtime(strict=True) and nyquist is not None
-    if separate:
-        rows, ds = rows[:3], ds[:3]
+    S, T = _sens(L)
+    Cs, Ds = np.asarray(S.C, float), np.asarray(S.D, float)
+    rows = [Cs, np.asarray(T.C, float), 2 * Cs]
+    ds = [Ds, np.asarray(T.D, float), 2 * Ds - 1.0]
+    if output is not None:
+        c, d = (np.asarray(m, float).reshape(1, -1) for m in output)
+        rows.append(c + d @ Cs)
+        ds.append(d @ Ds)
     est = hinf_norms_checked(
-        control.ss(A, b, np.vstack(rows), np.array(ds).reshape(-1, 1), timebase(sys)),
-        [[k] for k in range(len(rows))],
+        control.ss(S.A, S.B, np.vstack(rows), np.vstack(ds), timebase(S)), [[k] for k in range(len(rows))]
     )
-    dm = 2.0 / est[2].value if est[2].value > 0 else math.inf
-    ng = noise_gain(loop, current_output, max_frequency=nyquist) if separate else est[3].value
-    return est[0].value, est[1].value, dm, ng
+    ed = est[2]
+    dm = 2.0 / ed.value if ed.value > 0 else math.inf
+    return (est[0].value, est[1].value, dm) + tuple(e.value for e in est[3:])
 
 
 def disk_margin(L: control.StateSpace) -> float:
@@ -731,7 +704,14 @@ def loop_metrics(
     current_peak = float(np.max(np.abs(y[loop.index(current_output)])))
     dc = control.dcgain(control.ss(sys.A, sys.B[:, :1], sys.C[im : im + 1], sys.D[im : im + 1, :1], sys.dt))
     sse = abs(1.0 - float(np.real(dc)))
-    s_peak, t_peak, dm, ng = _feedback_figures(loop, current_output, nyquist)
+    # the noise gain from the same decomposition as S and T when the loop knows its current
+    # in L's coordinates and every frequency counts (a continuous loop evaluated up to the
+    # implementation's Nyquist frequency gets it from its own sweep)
+    io = loop.index(current_output)
+    shared = loop.L_outputs is not None and (sys.isdtime(strict=True) or nyquist is None)
+    current = (loop.L_outputs[0][io], loop.L_outputs[1][io]) if shared else None
+    s_peak, t_peak, dm, *more = _feedback_figures(loop.L, current)
+    ng = more[0] if shared else noise_gain(loop, current_output, max_frequency=nyquist)
     gm, pm = classical_margins(loop.L)
     ld = _load_from_response(
         loop, t_ld, y_ld, load_error_output, twist_outputs or ("motor_velocity", "link_velocity")
