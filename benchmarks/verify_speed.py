@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """``lpv-hinf verify`` of one table before and after the verify speed-up, in one run.
 
-    python benchmarks/verify_speed.py TABLE.h5 [--before REF] [--units-only] [--out DIR]
+    python benchmarks/verify_speed.py TABLE.h5 [--before REF] [--units-only | --commands-only] [--out DIR]
 
 Two measurements, both alternating the two implementations so that a shared
 machine slows both alike:
@@ -158,14 +158,27 @@ def _command(table_path: Path, pythonpath: Path, report: Path) -> dict:
     env = dict(os.environ, PYTHONPATH=str(pythonpath))
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
+    # run outside the checkout: ``python -m`` puts the working directory first on sys.path,
+    # ahead of PYTHONPATH, so a run from the repository root would import this checkout's
+    # lpv_hinf for the "before" command too
     proc = subprocess.run(
-        [sys.executable, "-m", "lpv_hinf.cli", "verify", str(table_path), "--report", str(report)],
+        [sys.executable, "-m", "lpv_hinf.cli", "verify", str(table_path.resolve()), "--report", str(report)],
         env=env,
         capture_output=True,
         text=True,
+        cwd=str(report.parent),
     )
     wall = time.perf_counter() - t0
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    which = subprocess.run(
+        [sys.executable, "-c", "import lpv_hinf; print(lpv_hinf.__file__)"],
+        env=env,
+        capture_output=True,
+        text=True,
+        cwd=str(report.parent),
+    ).stdout.strip()
+    if not (report / "verify.json").is_file():
+        raise SystemExit(f"verify wrote no report (exit {proc.returncode}):\n{proc.stderr[-2000:]}")
     doc = json.loads((report / "verify.json").read_text())
     el = doc["elapsed_s"]
     return {
@@ -175,6 +188,7 @@ def _command(table_path: Path, pythonpath: Path, report: Path) -> dict:
         "stages_s": el,
         "report_and_startup_s": wall - el["total"],
         "passed": doc["passed"],
+        "imported": which,
     }
 
 
@@ -184,6 +198,7 @@ def main() -> None:
     ap.add_argument("--before", default=BEFORE_REF, help="git ref of the implementation before")
     ap.add_argument("--rounds", type=int, default=2, help="command runs of each implementation")
     ap.add_argument("--units-only", action="store_true")
+    ap.add_argument("--commands-only", action="store_true", help="skip the work-unit measurement")
     ap.add_argument("--grid-every", type=int, default=8)
     ap.add_argument("--mesh-every", type=int, default=30)
     ap.add_argument("--picks", type=int, default=3, help="grid points for the box and baseline units")
@@ -198,7 +213,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         before_pkg = export_package(args.before, tmp / "before")
-        doc["units"] = _units(args.table, before_pkg, args.grid_every, args.mesh_every, args.picks)
+        if not args.commands_only:
+            doc["units"] = _units(args.table, before_pkg, args.grid_every, args.mesh_every, args.picks)
         if not args.units_only:
             runs: dict[str, list] = {"before": [], "after": []}
             paths = {"before": before_pkg.parent, "after": REPO}
@@ -210,7 +226,7 @@ def main() -> None:
                     print(
                         f"command {k} #{r + 1}: {x['wall_s']:.1f} s wall, {x['cpu_s']:.1f} s CPU; stages "
                         + ", ".join(f"{s} {v:.1f}" for s, v in x["stages_s"].items())
-                        + f"; report+startup {x['report_and_startup_s']:.1f} s",
+                        + f"; report+startup {x['report_and_startup_s']:.1f} s; imported {x['imported']}",
                         flush=True,
                     )
             doc["command"] = runs
