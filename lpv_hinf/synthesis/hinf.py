@@ -83,13 +83,12 @@ def _central(P: control.StateSpace, gamma: float) -> control.StateSpace | None:
 
 #: (solver, back-off) pairs tried in turn for a region-constrained synthesis (measured on the
 #: four-block velocity plants: Clarabel and CVXOPT each fail on some plants where the other
-#: succeeds; a larger back-off helps where the reconstruction at the optimum is singular);
-#: the solvers are those of :data:`lpv_hinf.synthesis.sdp.SOLVERS`
+#: succeeds); each call climbs the back-off ladder of :func:`hinfsyn_lmi` itself (a larger
+#: back-off helps where the reconstruction near the optimum is singular); the solvers are
+#: those of :data:`lpv_hinf.synthesis.sdp.SOLVERS`
 REGION_ATTEMPTS: tuple[tuple[str, float], ...] = (
     ("CLARABEL", 0.05),
     ("CVXOPT", 0.05),
-    ("CLARABEL", 0.2),
-    ("CVXOPT", 0.2),
     ("SCS", 0.05),
 )
 
@@ -109,7 +108,11 @@ def _region_synthesis(P, gp, region, solver, backoff, info):
         if not res.info.get("in_region", True):
             errors.append(f"{sv} at +{bo:.0%}: closed-loop poles outside the region")
             continue
-        info["region"] = {"solver": sv, "backoff": bo, "failed_attempts": errors}
+        info["region"] = {
+            "solver": sv,
+            "backoff": float(res.info.get("backoff_used", bo)),
+            "failed_attempts": errors,
+        }
         return res
     raise SynthesisError("no region-constrained controller: " + "; ".join(errors[-3:]))
 

@@ -972,21 +972,41 @@ def hinfsyn_lmi(
                     pass
         if not math.isfinite(gamma_opt):
             raise SolverError(f"{solver} failed on the region-constrained LMIs")
-        gamma_level = gamma_opt
-        b_used = 0.0
-        if backoff > 0:
-            gamma_level = gamma_opt * (1.0 + backoff)
-            b_used = float(backoff)
-            try:
-                _, R, S, Theta, _ = mo(Ms, gamma_level)
-            except (SolverError, InfeasibleError):
-                gamma_level, b_used = gamma_opt, 0.0
-        K = build(Ms, sc, R, S, Theta)
-        reason, CL, norm = check(K, gamma_level, 1e-3, certify=False)
-        if reason is not None:
-            raise SynthesisError(f"{reason} (gamma_opt={gamma_opt:.6g})")
-        accepted = (K, CL, norm, gamma_level, R, S, Theta, "region", b_used, "region")
-        info["in_region"] = in_region(CL.poles(), region, rtol=1e-3) if verify else None
+        # the requested back-off, then (fallback) the larger rungs of the ladder: at each level
+        # the smallest controller variables, the controller checked independently (stable,
+        # norm within the level, every closed-loop pole in the region); the optimum's own
+        # solution last (singular LMIs there, but sometimes the only one a solver returns)
+        rungs = [float(backoff)] if backoff > 0 else []
+        if fallback:
+            rungs += [b for b in BACKOFF_LADDER if b > backoff]
+        candidates: list[tuple[float, Any]] = [(b, None) for b in rungs] + [(0.0, (R, S, Theta))]
+        failures: list[str] = []
+        for b, solution in candidates:
+            level = gamma_opt * (1.0 + b)
+            if solution is None:
+                try:
+                    _, Rb, Sb, Thb, _ = mo(Ms, level)
+                except (SolverError, InfeasibleError) as exc:
+                    failures.append(f"+{b:.0%}: {exc}")
+                    continue
+            else:
+                Rb, Sb, Thb = solution
+            K = build(Ms, sc, Rb, Sb, Thb)
+            reason, CL, norm = check(K, level, 1e-3, certify=False)
+            inside = in_region(CL.poles(), region, rtol=1e-3) if verify and reason is None else None
+            if reason is None and inside is False:
+                reason = "closed-loop poles outside the region"
+            info["attempts"].append({"backoff": b, "centre": "region", "reason": reason})
+            if reason is None:
+                accepted = (K, CL, norm, level, Rb, Sb, Thb, "region", b, "region")
+                info["in_region"] = inside
+                break
+            failures.append(f"+{b:.0%}: {reason}")
+        if accepted is None:
+            raise SynthesisError(
+                f"no verified region-constrained controller up to {max(rungs, default=0.0):.0%} above "
+                f"gamma_opt = {gamma_opt:.6g} ({'; '.join(failures[-3:])})"
+            )
 
     K, CL, norm, gamma_level, R, S, Theta, method, b_used, centre_used = accepted
     info["cond_R"] = float(np.linalg.cond(R))
