@@ -500,7 +500,7 @@ def _four_block_velocity(
             G,
             W,
             opts,
-            PoleRegion(min_damping=ch.min_damping),
+            PoleRegion(min_damping=ch.min_damping, max_frequency=nyq),
             integrator=True,
             far_factor=options.far_factor,
         )
@@ -697,7 +697,7 @@ def _four_block_position(
             Gp,
             W,
             opts,
-            PoleRegion(min_damping=ch.min_damping, min_decay=decay),
+            PoleRegion(min_damping=ch.min_damping, min_decay=decay, max_frequency=nyq),
             integrator=False,
             far_factor=options.position_far_factor,
             slow_cancel_tol=options.position_slow_cancel_tol,
