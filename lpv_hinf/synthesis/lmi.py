@@ -654,7 +654,10 @@ def hinfsyn_lmi(
     With ``pole_region`` every closed-loop pole is also constrained to the
     region (Chilali-Gahinet 1996) through the linearizing change of variables
     of Scherer-Gahinet-Chilali (1997); the reported ``gamma`` is then the bound
-    certified with a common Lyapunov matrix.
+    certified with a common Lyapunov matrix.  At each back-off of the ladder the
+    smallest controller variables are sought, and the optimum's own solution is
+    tried last; a controller is kept only when its closed loop is stable, within
+    the level, and has every pole in the region.
 
     Why a back-off by default: at ``gamma_opt`` the LMIs are singular (their
     solution set has no interior), so the reconstructed controller is
