@@ -83,6 +83,11 @@ ROBUSTNESS_INERTIA_FACTOR = 1.3  # the paper's +30 % link inertia test
 #: load rejection is bought with noise gain, and at the PI's own noise gain the PI is on the
 #: load-rejection front of the paper axis (docs/two_dof.md)
 NOISE_BUDGET_FACTOR = 2.0
+
+#: Radius of the four-block design's LMI region, in Nyquist frequencies of the implementation:
+#: no closed-loop pole faster than that (without a radius the region optimum put controller
+#: poles near 1e9 rad/s on some axes, where the controller reconstruction failed)
+REGION_RADIUS_NYQUIST = 1.0
 INTEGRATOR_SHIFT_RATIO = 1e-2  # synthesis model of the position loop: 1/s -> 1/(s + 1e-2/rise_time)
 
 
@@ -500,7 +505,7 @@ def _four_block_velocity(
             G,
             W,
             opts,
-            PoleRegion(min_damping=ch.min_damping, max_frequency=nyq),
+            PoleRegion(min_damping=ch.min_damping, max_frequency=REGION_RADIUS_NYQUIST * nyq),
             integrator=True,
             far_factor=options.far_factor,
         )
@@ -697,7 +702,7 @@ def _four_block_position(
             Gp,
             W,
             opts,
-            PoleRegion(min_damping=ch.min_damping, min_decay=decay, max_frequency=nyq),
+            PoleRegion(min_damping=ch.min_damping, min_decay=decay, max_frequency=REGION_RADIUS_NYQUIST * nyq),
             integrator=False,
             far_factor=options.position_far_factor,
             slow_cancel_tol=options.position_slow_cancel_tol,
