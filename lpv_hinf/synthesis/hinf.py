@@ -81,27 +81,30 @@ def _central(P: control.StateSpace, gamma: float) -> control.StateSpace | None:
     return control.ss(AK, BK, CK, DK)
 
 
-#: (solver, back-off) pairs tried in turn for a region-constrained synthesis (measured on the
+#: (solver, back-off, ladder) tried in turn for a region-constrained synthesis (measured on the
 #: four-block velocity plants: Clarabel and CVXOPT each fail on some plants where the other
-#: succeeds); each call climbs the back-off ladder of :func:`hinfsyn_lmi` itself (a larger
-#: back-off helps where the reconstruction near the optimum is singular); the solvers are
-#: those of :data:`lpv_hinf.synthesis.sdp.SOLVERS`
-REGION_ATTEMPTS: tuple[tuple[str, float], ...] = (
-    ("CLARABEL", 0.05),
-    ("CVXOPT", 0.05),
-    ("SCS", 0.05),
+#: succeeds).  With ``ladder`` the call climbs the back-off ladder of :func:`hinfsyn_lmi` (a
+#: larger back-off helps where the reconstruction near the optimum is singular; Clarabel's
+#: solves take tenths of a second); without it the requested back-off and the optimum's own
+#: solution only (an SCS solve of a position plant takes about 5 s).  The solvers are those
+#: of :data:`lpv_hinf.synthesis.sdp.SOLVERS`.
+REGION_ATTEMPTS: tuple[tuple[str, float, bool], ...] = (
+    ("CLARABEL", 0.05, True),
+    ("CVXOPT", 0.05, False),
+    ("SCS", 0.05, False),
 )
 
 
 def _region_synthesis(P, gp, region, solver, backoff, info):
     """First verified region-constrained LMI controller over the solver/back-off attempts."""
-    attempts = [(solver, backoff)] + [a for a in REGION_ATTEMPTS if a != (solver, backoff)]
+    first = (solver, backoff, True)
+    attempts = [first] + [a for a in REGION_ATTEMPTS if a[:2] != first[:2]]
     errors = []
-    for sv, bo in attempts:
+    for sv, bo, ladder in attempts:
         if sv not in installed_solvers():
             continue
         try:
-            res = hinfsyn_lmi(P, gp.ny, gp.nu, solver=sv, backoff=bo, pole_region=region)
+            res = hinfsyn_lmi(P, gp.ny, gp.nu, solver=sv, backoff=bo, pole_region=region, fallback=ladder)
         except (SynthesisError, InfeasibleError, SolverError) as exc:
             errors.append(f"{sv} at +{bo:.0%}: {exc}")
             continue
