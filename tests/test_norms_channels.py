@@ -18,7 +18,7 @@ import pytest
 import reference_metrics as ref
 from test_metrics_fast import KINDS, PAPER
 
-from lpv_hinf.analysis.metrics import _feedback_peaks, _sens, disk_margin
+from lpv_hinf.analysis.metrics import _feedback_figures, _sens, disk_margin
 from lpv_hinf.lti.norms import hinf_norm_ab13dd, hinf_norms_checked, peak_gain_sweep, peak_gain_sweeps
 
 
@@ -37,7 +37,7 @@ def test_sensitivity_channels_of_the_paper_loops(k):
         assert e.ab13dd == hinf_norm_ab13dd(alone)[0]
         assert e.value == pytest.approx(ref.ref_hinf_norm(alone), rel=1e-7)
         assert e.value >= e.sweep  # the reported value is never below an attained sweep value
-    s, t, dm = _feedback_peaks(loop.L)
+    s, t, dm = _feedback_figures(loop.L)
     assert (s, t) == (got[0].value, got[1].value)
     assert dm == pytest.approx(disk_margin(loop.L), rel=1e-12)
 
@@ -70,7 +70,6 @@ def test_the_noise_gain_as_a_fourth_channel_of_the_sensitivity_system(paper_axis
     # realization of the same transfer function), with prefilters in both loops
     from lpv_hinf.analysis.baseline import pi_controller
     from lpv_hinf.analysis.loops import position_loop, velocity_loop
-    from lpv_hinf.analysis.metrics import _feedback_figures
     from lpv_hinf.implement.discrete import discretize, sos_ss
 
     Cv, Cp = pi_controller(0.8, 4.0), control.ss([], [], [], [[12.0]])
@@ -83,7 +82,7 @@ def test_the_noise_gain_as_a_fourth_channel_of_the_sensitivity_system(paper_axis
         loop, current = position_loop(paper_axis, Cv, Cp, Ts=Ts, prefilter=F, velocity_prefilter=F), "current"
     io = loop.index(current)
     s, t, dm, ng = _feedback_figures(loop.L, (loop.L_outputs[0][io], loop.L_outputs[1][io]))
-    assert (s, t, dm) == _feedback_peaks(loop.L)
+    assert (s, t, dm) == _feedback_figures(loop.L)
     sys = loop.sys
     ch = control.ss(sys.A, sys.B[:, 2:3], sys.C[io : io + 1], sys.D[io : io + 1, 2:3], sys.dt)
     assert ng == pytest.approx(ref.ref_hinf_norm(ch), rel=1e-7)

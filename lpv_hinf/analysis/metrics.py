@@ -536,22 +536,17 @@ def classical_margins(L: control.StateSpace, *, n_freq: int = 4000) -> tuple[flo
     return (min(gms) if gms else math.inf), (min(pms) if pms else math.inf)
 
 
-def _feedback_peaks(L: control.StateSpace) -> tuple[float, float, float]:
-    """``(||S||_inf, ||T||_inf, disk margin)`` of a SISO loop, from one realization.
+def _feedback_figures(
+    L: control.StateSpace, output: tuple[np.ndarray, np.ndarray] | None = None
+) -> tuple[float, ...]:
+    """``(||S||_inf, ||T||_inf, disk margin)`` of a SISO loop, from one realization, and with
+    ``output`` the peak gain of one more channel of ``S``'s system.
 
     ``S``, ``T = 1 - S`` and ``S - T = 2 S - 1`` share the state matrix and the
     input of :func:`_sens`; they are the three output channels of one system,
     whose norms :func:`~lpv_hinf.lti.norms.hinf_norms_checked` computes from one
     decomposition (AB13DD still on each channel's own realization, the same
     matrices as ``hinf_norm(S)``, ``hinf_norm(T)`` and :func:`disk_margin`).
-    """
-    return _feedback_figures(L)[:3]
-
-
-def _feedback_figures(
-    L: control.StateSpace, output: tuple[np.ndarray, np.ndarray] | None = None
-) -> tuple[float, ...]:
-    """:func:`_feedback_peaks`, and with ``output`` the peak gain of one more channel of ``S``'s system.
 
     ``output = (c, d)`` is a signal ``c x_L + d e`` of the loop in the coordinates of
     ``L`` (``x_L`` its state, ``e`` its input: the controller's input), e.g. the drive

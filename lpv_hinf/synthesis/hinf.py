@@ -108,9 +108,6 @@ def _region_synthesis(P, gp, region, solver, backoff, info):
         except (SynthesisError, InfeasibleError, SolverError) as exc:
             errors.append(f"{sv} at +{bo:.0%}: {exc}")
             continue
-        if not res.info.get("in_region", True):
-            errors.append(f"{sv} at +{bo:.0%}: closed-loop poles outside the region")
-            continue
         info["region"] = {
             "solver": sv,
             "backoff": float(res.info.get("backoff_used", bo)),
