@@ -94,4 +94,3 @@ def test_the_noise_gain_as_a_fourth_channel_of_the_sensitivity_system(paper_axis
     x = np.exp(1j * np.array([0.3, 2.0, 40.0, 600.0]) * Ts) if Ts else 1j * np.array([0.3, 2.0, 40.0, 600.0])
     noise_to_all = control.ss(sys.A, sys.B[:, 2:3], sys.C, sys.D[:, 2:3], sys.dt)
     np.testing.assert_allclose(-sig(x)[:, 0, :], noise_to_all(x)[:, 0, :], rtol=1e-8, atol=1e-12)
-

@@ -702,7 +702,9 @@ def _four_block_position(
             Gp,
             W,
             opts,
-            PoleRegion(min_damping=ch.min_damping, min_decay=decay, max_frequency=REGION_RADIUS_NYQUIST * nyq),
+            PoleRegion(
+                min_damping=ch.min_damping, min_decay=decay, max_frequency=REGION_RADIUS_NYQUIST * nyq
+            ),
             integrator=False,
             far_factor=options.position_far_factor,
             slow_cancel_tol=options.position_slow_cancel_tol,
