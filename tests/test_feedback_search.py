@@ -7,6 +7,7 @@ with the gain), or, with nothing feasible, the least-violating one.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -65,3 +66,57 @@ def test_creep_bound_and_failures():
 
     with pytest.raises(LpvHinfError, match="no four-block feedback"):
         search_load_gain(always_fails, FeedbackBounds(noise_budget=1.0))
+
+
+def _family_metrics(ch) -> list[LoopMetrics]:
+    # two families: the 0.35 floor gives IAE 0.1/k at disk margin 1.5; the 0.25 floor a lower
+    # IAE, 0.095/k, but at disk margin 1.2, where the PI yardstick below is better (0.09/k)
+    k = ch.load_gain
+    m = _metrics(k)
+    if ch.min_damping < 0.3:
+        m = dataclasses.replace(m, load_iae=0.095 / k, disk_margin=1.2)
+    return [m]
+
+
+def _pi_yardstick(m: LoopMetrics) -> float:
+    # load IAE of the best PI at noise gain 1 + k: 0.2/k at disk margin 1.5, 0.09/k at 1.2
+    k = m.noise_gain - 1.0
+    return (0.2 if m.disk_margin > 1.3 else 0.09) / k
+
+
+def test_search_prefers_the_family_that_beats_the_pi_over_a_lower_iae():
+    res = search_load_gain(
+        lambda ch: (ch, _family_metrics(ch)),
+        FeedbackBounds(noise_budget=2.0),
+        region_floors=(0.35, 0.25),
+        yardstick=_pi_yardstick,
+    )
+    # the 0.25 family has the lower IAE (0.095/k) but is 1.06 x its PI; the 0.35 family 0.5 x
+    assert res.feasible and res.choices.min_damping == 0.35
+    assert 0.8 < res.choices.load_gain <= 1.0
+    ratios = {h["min_damping"]: h["ratio_to_robust_pi"] for h in res.history}
+    assert ratios[0.35] == pytest.approx(0.5) and ratios[0.25] == pytest.approx(0.095 / 0.09)
+
+
+def test_search_without_a_yardstick_takes_the_lowest_iae_over_the_families():
+    res = search_load_gain(
+        lambda ch: (ch, _family_metrics(ch)), FeedbackBounds(noise_budget=2.0), region_floors=(0.35, 0.25)
+    )
+    assert res.choices.min_damping == 0.25 and 0.8 < res.choices.load_gain <= 1.0
+
+
+def test_search_takes_the_lowest_ratio_when_no_candidate_beats_the_pi():
+    res = search_load_gain(
+        lambda ch: (ch, _family_metrics(ch)),
+        FeedbackBounds(noise_budget=2.0),
+        region_floors=(0.35, 0.25),
+        yardstick=lambda m: 0.5 * _pi_yardstick(m),  # the PI is twice as good: ratios 1.0 and 2.1
+    )
+    assert res.choices.min_damping == 0.35
+    res = search_load_gain(
+        lambda ch: (ch, _family_metrics(ch)),
+        FeedbackBounds(noise_budget=2.0),
+        region_floors=(0.35, 0.25),
+        yardstick=lambda m: 0.4 * _pi_yardstick(m),  # ratios 1.25 and 2.6: still the 0.35 family
+    )
+    assert res.choices.min_damping == 0.35 and res.feasible

@@ -65,9 +65,10 @@ def test_four_block_weights_refuse_bad_numbers():
 
 @pytest.mark.slow
 def test_paper_axis_four_block_feedback_beats_the_robust_pi_at_its_own_figures():
-    """Measured on the paper axis (this session): feedback zeta 0.47, disk margin 1.31,
-    noise gain 1.73 A/(rad/s) (budget: 2 x the reference PI's 0.868), load IAE 0.053 against
-    0.0615 for the best PI at those figures (ratio 0.86)."""
+    """Measured on the paper axis (2026-12-18, load channel scaled by the noise budget, region
+    floor searched): feedback zeta 0.42, disk margin 1.28, noise gain 1.67 A/(rad/s) (budget:
+    2 x the reference PI's 0.868), load IAE 0.0519 against 0.0534 for the best PI at those
+    figures (ratio 0.97)."""
     d = design_velocity(
         AXIS, options=DesignOptions(weights="four-block", prefilter="none", sample_time=PAPER.sample_time)
     )
@@ -89,3 +90,32 @@ def test_paper_axis_four_block_feedback_beats_the_robust_pi_at_its_own_figures()
     # +30 % link inertia: still damped and robust
     m30 = velocity_metrics(AXIS.with_(link_inertia=1.3 * AXIS.link_inertia), d.continuous, nyquist=NYQ)
     assert m30.zeta_min >= 0.3 and m30.disk_margin >= 1.0
+
+
+@pytest.mark.slow
+def test_random_axis_four_block_feedback_beats_the_robust_pi_where_the_unit_scaled_load_channel_failed():
+    """Random axis 5 of seed 0 (lpv_hinf.model.random_axis: f_ar 5.5 Hz, inertia ratio 5.8,
+    drive damping 0.009/0.026), an axis nobody tuned for.  With the load channel in absolute
+    units (W_d = 1 A) the search's best feedback was 1.47 x the robust PI's load IAE; with
+    W_d scaled by the noise budget and the region floor searched it is 0.61 x (0.0218 against
+    0.036, measured 2026-12-18).  The yardstick is re-tuned here by tune_robust_pi at the
+    delivered loop's own figures, which the search computed the same way but on its own
+    (non-cross-checked) synthesis; the tolerance leaves a third of the measured margin."""
+    from lpv_hinf.model.random_axis import random_axes
+
+    axis = random_axes(6, seed=0)[5]
+    d = design_velocity(axis, options=DesignOptions(weights="four-block", prefilter="none"))
+    nyq = math.pi / DesignOptions().sample_time
+    m = velocity_metrics(axis, d.continuous, nyquist=nyq)
+    assert d.weights.params["search"]["feasible"]
+    assert m.zeta_min >= 0.3 and m.disk_margin >= 1.0
+    assert m.noise_gain <= d.weights.params["noise_budget"] * 1.001
+    rp = tune_robust_pi(
+        axis,
+        zeta_floor=m.zeta_min,
+        disk_margin_floor=m.disk_margin,
+        noise_gain_ceiling=m.noise_gain,
+        nyquist=nyq,
+    )
+    assert rp.feasible
+    assert m.load_iae <= 0.75 * rp.load_iae

@@ -13,7 +13,15 @@ controller can neither cancel the plant's lightly damped poles nor hide them)::
 
     W_S = k_S w_0 / (s + eps w_0)      integral-like: penalizes the integrated error
     W_U = 1 / N                         N: the noise budget, ||C S|| ~ gamma N
-    W_d = d_0                           scaling of the load channel
+    W_d = d_0 N                         scaling of the load channel
+
+The load channel is scaled by the noise budget: ``d`` then has the unit of
+the noise ``n`` (rad/s), and every channel of the criterion is
+dimensionless.  With an absolute ``W_d`` (1 A per unit of ``d``) the load
+channel's ``W_U T_i`` term alone puts the level at ``1/N`` or more, so on an
+axis with a small budget the noise channel stops constraining anything and the
+weights' balance depends on the axis's units (docs/two_dof.md, measured on
+random axes).
 
 ``w_0`` is the rigid-body bandwidth of a unit gain, ``Kt / (J_m + J_l/K_r^2)``
 [rad/s].  The closed-loop damping is imposed by an LMI pole region
@@ -54,9 +62,12 @@ class FourBlockChoices:
         LMIs singular; the controller's integrator is restored exactly by the
         simplification).
     disturbance_gain : float
-        ``d_0``.
+        ``d_0``: the load channel's scale in units of the noise budget ``N``
+        (``W_d = d_0 N``).
     min_damping : float
-        Damping floor of the LMI pole region (all closed-loop poles).
+        Damping floor of the LMI pole region (all closed-loop poles of the
+        generalized plant); the velocity search tries several
+        (:data:`lpv_hinf.workflow.feedback_search.REGION_FLOORS`).
     """
 
     load_gain: float = 1.0
@@ -101,7 +112,7 @@ def four_block_weights(
     eps = c.integrator_ratio * w0
     WS = control.tf([c.load_gain * w0], [1.0, eps])
     WU = 1.0 / noise_budget
-    Wd = control.tf([c.disturbance_gain], [1.0])
+    Wd = control.tf([c.disturbance_gain * noise_budget], [1.0])
     check_weight(WS, "W_S (four-block)")
     # |S| <= |1/W_S| (up to gamma) at low frequency, capped at 1 above the corner
     S_t = control.tf([1.0, eps], [1.0, c.load_gain * w0])

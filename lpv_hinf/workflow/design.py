@@ -51,7 +51,7 @@ from ..synthesis.weights import (
     standard_weights,
     zero_preserving_weights,
 )
-from .feedback_search import FeedbackBounds, search_load_gain
+from .feedback_search import REGION_FLOORS, FeedbackBounds, search_load_gain
 from .two_dof import (
     CURRENT_RATIO,
     PositionTargets,
@@ -511,7 +511,27 @@ def _four_block_velocity(
         )
         return d, [velocity_metrics(axis, d.continuous, nyquist=nyq), velocity_metrics(ax30, d.continuous)]
 
-    return _search_four_block(evaluate, FeedbackBounds(budget), options.four_block, options)
+    def robust_pi_iae(m: LoopMetrics) -> float:
+        # the yardstick of the goal check (robust_baseline_design) at this candidate's figures
+        return tune_robust_pi(
+            axis,
+            zeta_floor=max(0.0, m.zeta_min),
+            disk_margin_floor=m.disk_margin,
+            noise_gain_ceiling=m.noise_gain,
+            nyquist=nyq,
+        ).load_iae
+
+    return _search_four_block(
+        evaluate,
+        FeedbackBounds(budget),
+        options.four_block,
+        options,
+        # a region floor set by the caller is kept; the default one is searched
+        region_floors=None
+        if options.four_block.min_damping != FourBlockChoices().min_damping
+        else REGION_FLOORS,
+        yardstick=robust_pi_iae,
+    )
 
 
 def design_velocity(
@@ -642,6 +662,7 @@ def _search_four_block(
     bounds: FeedbackBounds,
     start: FourBlockChoices,
     options: DesignOptions,
+    **search: Any,
 ) -> LoopDesign:
     """Run the load-gain search, re-synthesize the chosen candidate with the cross-check, record it.
 
@@ -650,7 +671,7 @@ def _search_four_block(
     controller is kept when that second solve fails (the region SDP is not always
     reproducible).
     """
-    res = search_load_gain(evaluate, bounds, start=start)
+    res = search_load_gain(evaluate, bounds, start=start, **search)
     d = res.outcome
     if options.cross_check:
         try:
@@ -693,7 +714,13 @@ def _four_block_position(
     # every closed-loop pole decays at least at 1 / tau_max (LMI region): the error weight's own
     # pole, a pole of the generalized closed loop, sits above that rate
     decay = 1.0 / tau_max
-    start = dataclasses.replace(options.four_block, integrator_ratio=max(0.3, 2.0 * decay / w0))
+    # the load channel keeps the unit scale W_d = 1 it was measured with on the paper axis
+    # (d_0 = 1 / N; the velocity loop scales it by its noise budget, d_0 = 1)
+    start = dataclasses.replace(
+        options.four_block,
+        integrator_ratio=max(0.3, 2.0 * decay / w0),
+        disturbance_gain=options.four_block.disturbance_gain / budget,
+    )
 
     def evaluate(ch: FourBlockChoices, opts: DesignOptions = quick) -> tuple[LoopDesign, list[LoopMetrics]]:
         W = four_block_weights(w0, budget, ch)

@@ -1,19 +1,28 @@
-"""The free choice of the four-block feedback weights, found per axis by a search.
+"""The free choices of the four-block feedback weights, found per axis by a search.
 
-:func:`lpv_hinf.synthesis.load_weights.four_block_weights` leaves one number
-free, the load gain ``k_S`` (how hard the integrated load error is weighted).
-It trades load rejection against noise gain and robustness, and where the best
-trade lies depends on the axis.  The search scans ``k_S`` on a logarithmic
-grid and refines around the best point; every candidate is synthesized
-(region-constrained LMIs), simplified, and then judged by the metrics of the
-delivered controller, which the H-infinity criterion does not see:
+:func:`lpv_hinf.synthesis.load_weights.four_block_weights` leaves the load gain
+``k_S`` (how hard the integrated load error is weighted) and the damping floor of
+the LMI pole region free.  Both trade load rejection against damping, noise gain
+and robustness, and where the best trade lies depends on the axis.  For each
+region floor of :data:`REGION_FLOORS` (a *family*) the search scans ``k_S`` on a
+logarithmic grid and refines around the family's best point; every candidate is
+synthesized (region-constrained LMIs), simplified, and then judged by the metrics
+of the delivered controller, which the H-infinity criterion does not see:
 
 * feasible: stable at the nominal axis and with +30 % link inertia,
   ``zeta_min >= zeta_floor`` at both, disk margin ``>= disk_margin_floor``,
   noise gain ``<= noise_budget``;
-* among the feasible ones, the lowest load IAE (until recovery) wins; if none
-  is feasible, the one closest to feasibility (largest relative violation
-  smallest) is returned and the design reports what it misses.
+* with a yardstick (the load IAE of the best PI at a candidate's own damping,
+  disk margin and noise gain: the robust PI of docs/metrics.md), a feasible
+  candidate *beats the PI* when its load IAE is no larger than the yardstick's;
+* the winner, over all families: the lowest load IAE among the candidates that
+  beat the PI; else the feasible candidate with the lowest ratio to its
+  yardstick (without a yardstick: the lowest load IAE); if none is feasible, the
+  one closest to feasibility (largest relative violation smallest), and the
+  design reports what it misses.
+
+The pooled choice matters: a lower region floor frees noise gain and integral
+action on some axes and costs damping on others (docs/two_dof.md, random axes).
 """
 
 from __future__ import annotations
@@ -30,12 +39,15 @@ from ..analysis.metrics import LoopMetrics
 from ..errors import LpvHinfError
 from ..synthesis.load_weights import FourBlockChoices
 
-__all__ = ["FeedbackBounds", "SearchResult", "violation", "search_load_gain"]
+__all__ = ["FeedbackBounds", "SearchResult", "violation", "search_load_gain", "REGION_FLOORS"]
 
 #: the coarse grid of load gains (relative to the rigid-body bandwidth)
 LOAD_GAIN_GRID = tuple(float(x) for x in np.geomspace(0.03, 30.0, 10))
 #: refinement rounds (each: two new points at a third of the previous log step)
 REFINE_ROUNDS = 3
+#: damping floors of the LMI pole region tried by the velocity loop's search (one family each);
+#: the delivered loop must still reach ``FeedbackBounds.zeta_floor`` (0.3) at both inertias
+REGION_FLOORS = (0.35, 0.25, 0.2)
 
 
 @dataclass(frozen=True)
@@ -85,9 +97,11 @@ def search_load_gain(
     start: FourBlockChoices = FourBlockChoices(),
     grid: tuple[float, ...] = LOAD_GAIN_GRID,
     rounds: int = REFINE_ROUNDS,
+    region_floors: tuple[float, ...] | None = None,
+    yardstick: Callable[[LoopMetrics], float] | None = None,
     progress: Callable[[int, float], None] | None = None,
 ) -> SearchResult:
-    """Search ``k_S`` for the lowest load IAE within the bounds.
+    """Search ``k_S`` (and the region floor) for the lowest load IAE within the bounds.
 
     Parameters
     ----------
@@ -96,6 +110,14 @@ def search_load_gain(
         raise :class:`lpv_hinf.errors.LpvHinfError` (the candidate is then
         skipped).
     bounds : FeedbackBounds
+    start : FourBlockChoices
+        The choices that are not searched (and the region floor when
+        ``region_floors`` is None).
+    region_floors : tuple of float, optional
+        One family per floor (``start.min_damping`` alone when None).
+    yardstick : callable, optional
+        ``nominal metrics -> load IAE`` of the robust PI at those figures; called
+        for feasible candidates only.
 
     Raises
     ------
@@ -103,29 +125,37 @@ def search_load_gain(
         When no candidate could be synthesized at all.
     """
     history: list[dict[str, float]] = []
-    cache: dict[
-        float, tuple[float, float, Any, FourBlockChoices]
-    ] = {}  # log k -> (violation, iae, outcome, choices)
+    # (floor, log k) -> (violation, iae, ratio to the yardstick, outcome, choices)
+    cache: dict[tuple[float, float], tuple[float, float, float, Any, FourBlockChoices]] = {}
+    floors = tuple(region_floors) if region_floors else (start.min_damping,)
 
-    def run(lk: float) -> None:
-        key = round(lk, 9)
+    def run(floor: float, lk: float) -> None:
+        key = (floor, round(lk, 9))
         if key in cache:
             return
-        ch = dataclasses.replace(start, load_gain=float(math.exp(lk)))
+        ch = dataclasses.replace(start, load_gain=float(math.exp(lk)), min_damping=floor)
         try:
             outcome, ms = evaluate(ch)
         except LpvHinfError as exc:
-            cache[key] = (math.inf, math.inf, None, ch)
-            history.append({"load_gain": ch.load_gain, "error": str(exc)[:200]})  # type: ignore[dict-item]
+            cache[key] = (math.inf, math.inf, math.inf, None, ch)
+            history.append(
+                {"min_damping": floor, "load_gain": ch.load_gain, "error": str(exc)[:200]}  # type: ignore[dict-item]
+            )
             return
         v = violation(ms, ms[0], bounds)
         iae = ms[0].load_iae if ms[0].stable else math.inf
-        cache[key] = (v, iae, outcome, ch)
+        ratio = math.nan
+        if v == 0.0 and math.isfinite(iae) and yardstick is not None:
+            ref = yardstick(ms[0])
+            ratio = iae / ref if ref > 0 and math.isfinite(ref) else math.inf
+        cache[key] = (v, iae, ratio, outcome, ch)
         history.append(
             {
+                "min_damping": floor,
                 "load_gain": ch.load_gain,
                 "violation": v,
                 "load_iae": iae,
+                "ratio_to_robust_pi": ratio,
                 "zeta_min": min(m.zeta_min for m in ms),
                 "disk_margin": ms[0].disk_margin,
                 "noise_gain": ms[0].noise_gain,
@@ -134,27 +164,34 @@ def search_load_gain(
         if progress is not None:
             progress(len(history), iae if v == 0 else math.inf)
 
-    def best_key() -> float | None:
-        ok = [(c[1], k) for k, c in cache.items() if c[0] == 0.0 and math.isfinite(c[1])]
+    def best_key(keys: list[tuple[float, float]]) -> tuple[float, float] | None:
+        entries = [(cache[k], k) for k in keys]
+        ok = [(c, k) for c, k in entries if c[0] == 0.0 and math.isfinite(c[1])]
+        beat = [(c[1], k) for c, k in ok if c[2] <= 1.0]
+        if beat:
+            return min(beat)[1]
         if ok:
-            return min(ok)[1]
-        near = [(c[0], k) for k, c in cache.items() if math.isfinite(c[0])]
+            # no yardstick: ratio is nan for all, and the lowest IAE decides
+            return min(((c[2], c[1]) if yardstick is not None else (c[1],), k) for c, k in ok)[1]
+        near = [(c[0], k) for c, k in entries if math.isfinite(c[0])]
         return min(near)[1] if near else None
 
     logs = [math.log(g) for g in grid]
-    for lk in logs:
-        run(lk)
-    step = (logs[-1] - logs[0]) / max(len(logs) - 1, 1)
-    for _ in range(rounds):
-        k = best_key()
-        if k is None:
-            break
-        step /= 3.0
-        run(k - step)
-        run(k + step)
-    k = best_key()
+    step0 = (logs[-1] - logs[0]) / max(len(logs) - 1, 1)
+    for floor in floors:
+        for lk in logs:
+            run(floor, lk)
+        step = step0
+        for _ in range(rounds):
+            k = best_key([key for key in cache if key[0] == floor])
+            if k is None:
+                break
+            step /= 3.0
+            run(floor, k[1] - step)
+            run(floor, k[1] + step)
+    k = best_key(list(cache))
     if k is None:
         reasons = "; ".join(sorted({h.get("error", "") for h in history if "error" in h})[:3])
         raise LpvHinfError(f"no four-block feedback could be synthesized on this axis ({reasons})")
-    v, _, outcome, ch = cache[k]
+    v, _, _, outcome, ch = cache[k]
     return SearchResult(ch, outcome, v == 0.0, v, history)
