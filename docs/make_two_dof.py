@@ -90,7 +90,11 @@ def main() -> None:
         },
         "reference_pi": {"kp": ref.kp, "ki": ref.ki, "metrics": ref.metrics["continuous"].as_dict()},
         "robust_pi": {k: rob.as_dict()[k] for k in ("kp", "ki", "bounds")}
-        | {"b": b, "metrics": rob.metrics["continuous"].as_dict()},
+        | {
+            "b": b,
+            "metrics": rob.metrics["continuous"].as_dict(),
+            "setpoint_weighted": rob.weighted_metrics["continuous"].as_dict(),
+        },
         "load_iae_ratio_to_robust_pi": fb.load_iae / rob.metrics["continuous"].load_iae,
     }
     (OUT / "two_dof_numbers.json").write_text(json.dumps(numbers, indent=1, default=float))

@@ -509,7 +509,15 @@ def _four_block_velocity(
             integrator=True,
             far_factor=options.far_factor,
         )
-        return d, [velocity_metrics(axis, d.continuous, nyquist=nyq), velocity_metrics(ax30, d.continuous)]
+        # judged in the four cases of the goals: the sampled loop loses disk margin (ZOH and
+        # Tustin: on the paper axis a margin of 1.36 continuous is 1.14 discrete)
+        Ts = opts.sample_time
+        return d, [
+            velocity_metrics(axis, d.continuous, nyquist=nyq),
+            velocity_metrics(ax30, d.continuous),
+            velocity_metrics(axis, d.discrete, Ts=Ts),
+            velocity_metrics(ax30, d.discrete, Ts=Ts),
+        ]
 
     def robust_pi_iae(m: LoopMetrics) -> float:
         # the yardstick of the goal check (robust_baseline_design) at this candidate's figures
@@ -736,9 +744,12 @@ def _four_block_position(
             far_factor=options.position_far_factor,
             slow_cancel_tol=options.position_slow_cancel_tol,
         )
+        Ts, Fvd = opts.sample_time, velocity.prefilter_discrete
         ms = [
             position_metrics(axis, velocity.continuous, d.continuous, nyquist=nyq, velocity_prefilter=Fv),
             position_metrics(ax30, velocity.continuous, d.continuous, velocity_prefilter=Fv),
+            position_metrics(axis, velocity.discrete, d.discrete, Ts=Ts, velocity_prefilter=Fvd),
+            position_metrics(ax30, velocity.discrete, d.discrete, Ts=Ts, velocity_prefilter=Fvd),
         ]
         return d, ms
 

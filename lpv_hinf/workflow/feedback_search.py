@@ -9,9 +9,10 @@ logarithmic grid and refines around the family's best point; every candidate is
 synthesized (region-constrained LMIs), simplified, and then judged by the metrics
 of the delivered controller, which the H-infinity criterion does not see:
 
-* feasible: stable at the nominal axis and with +30 % link inertia,
-  ``zeta_min >= zeta_floor`` at both, disk margin ``>= disk_margin_floor``,
-  noise gain ``<= noise_budget``;
+* feasible: stable at the nominal axis and with +30 % link inertia, continuous
+  and sampled, with ``zeta_min >= zeta_floor`` and disk margin
+  ``>= disk_margin_floor`` in each of these four cases, and the nominal noise
+  gain ``<= noise_budget``;
 * with a yardstick (the load IAE of the best PI at a candidate's own damping,
   disk margin and noise gain: the robust PI of docs/metrics.md), a feasible
   candidate *beats the PI* when its load IAE is no larger than the yardstick's;
@@ -73,10 +74,16 @@ class SearchResult:
 
 
 def violation(metrics: list[LoopMetrics], nominal: LoopMetrics, bounds: FeedbackBounds) -> float:
-    """Largest relative violation of the bounds (0 when all hold; inf when unstable)."""
+    """Largest relative violation of the bounds (0 when all hold; inf when unstable).
+
+    Stability, damping, disk margin and the slowest time constant are taken over every
+    case in ``metrics`` (the goals hold in each: continuous and discrete, nominal and
+    +30 % inertia); the noise gain is the ``nominal`` loop's.
+    """
     if not all(m.stable for m in metrics):
         return math.inf
     z = min(m.zeta_min for m in metrics)
+    dm = min(m.disk_margin for m in metrics)
     tau = max(m.slowest_time_constant for m in metrics)
     creep = 0.0
     if math.isfinite(bounds.max_time_constant):
@@ -84,7 +91,7 @@ def violation(metrics: list[LoopMetrics], nominal: LoopMetrics, bounds: Feedback
     return max(
         0.0,
         (bounds.zeta_floor - z) / bounds.zeta_floor,
-        (bounds.disk_margin_floor - nominal.disk_margin) / bounds.disk_margin_floor,
+        (bounds.disk_margin_floor - dm) / bounds.disk_margin_floor,
         (nominal.noise_gain - bounds.noise_budget) / bounds.noise_budget,
         creep,
     )
@@ -157,7 +164,7 @@ def search_load_gain(
                 "load_iae": iae,
                 "ratio_to_robust_pi": ratio,
                 "zeta_min": min(m.zeta_min for m in ms),
-                "disk_margin": ms[0].disk_margin,
+                "disk_margin": min(m.disk_margin for m in ms),
                 "noise_gain": ms[0].noise_gain,
             }
         )
