@@ -58,6 +58,7 @@ _MODULES: dict[str, tuple[str, ...]] = {
         "SearchResult",
         "violation",
         "search_load_gain",
+        "REGION_FLOORS",
     ),
     "gridfile": (
         "AxisFile",
