@@ -120,3 +120,26 @@ def test_search_takes_the_lowest_ratio_when_no_candidate_beats_the_pi():
         yardstick=lambda m: 0.4 * _pi_yardstick(m),  # ratios 1.25 and 2.6: still the 0.35 family
     )
     assert res.choices.min_damping == 0.35 and res.feasible
+
+
+def test_a_loop_unstable_in_another_case_is_ranked_not_dropped():
+    """An axis where every candidate is unstable somewhere (sampled, or at +30 % inertia) gets
+    the least-failing design (exit 1 with its misses), not an error; an unstable nominal loop
+    is still out (inf)."""
+    from lpv_hinf.workflow.feedback_search import UNSTABLE_CASE_VIOLATION
+
+    ok = _metrics(1.0)
+    bad = dataclasses.replace(ok, stable=False)
+    b = FeedbackBounds(noise_budget=10.0)
+    assert violation([ok, bad], ok, b) == UNSTABLE_CASE_VIOLATION
+    assert violation([ok, bad, bad], ok, b) == 2 * UNSTABLE_CASE_VIOLATION
+    assert violation([bad, ok], bad, b) == math.inf
+
+    def evaluate(ch):
+        # one unstable case below k = 1, two above: the least-failing side is k < 1
+        m = _metrics(ch.load_gain)
+        return ch.load_gain, [m, bad] if ch.load_gain < 1.0 else [m, bad, bad]
+
+    res = search_load_gain(evaluate, b)
+    assert not res.feasible and res.violation == UNSTABLE_CASE_VIOLATION
+    assert res.choices.load_gain < 1.0

@@ -104,3 +104,23 @@ def test_unstable_loop_and_bad_option_are_refused():
         model_matching_prefilter(R, 0.1)
     with pytest.raises(SpecError, match="prefilter"):
         DesignOptions(prefilter="fast")
+
+
+def test_fast_real_poles_go_fastest_first_while_the_prefilter_stays_proper():
+    """A fast complex zero pair (15 000 rad/s) holds one fast real pole back; the fastest
+    (30 000 rad/s) goes, the next (20 000) stays.  Before, keeping F proper kept every fast
+    pole, and a random axis's prefilter kept one above Nyquist (z = -0.6 after Tustin).
+    Reference: the factors written out by hand; the static gain must stay that of F."""
+    from lpv_hinf.synthesis.prefilter import _drop_fast_real_roots
+
+    num = np.polymul([1.0, 15000.0, 15000.0**2], [1.0, 5.0])
+    den = np.polymul(np.polymul([1.0, 10.0], [1.0, 20000.0]), np.polymul([1.0, 30000.0], [1.0, 8.0]))
+    F = control.ss(control.tf(num, den))
+    F2 = _drop_fast_real_roots(F, 1257.0)
+    poles = np.sort(np.abs(np.linalg.eigvals(np.asarray(F2.A))))
+    np.testing.assert_allclose(poles, [8.0, 10.0, 20000.0], rtol=1e-6)
+    assert float(control.dcgain(F2)) == pytest.approx(float(control.dcgain(F)), rel=1e-9)
+    # below the cut the response is that of F within the dropped factor's 1/(1 + s/30000)
+    w = 50.0
+    r = abs(F2(1j * w) / F(1j * w))
+    assert r == pytest.approx(abs(1 + 1j * w / 30000.0), rel=1e-6)

@@ -75,16 +75,26 @@ class PrefilterResult:
 
 
 def _drop_fast_real_roots(F: control.StateSpace, w_max: float) -> control.StateSpace:
-    """``F`` without its real poles and zeros above ``w_max`` (each factor replaced by its DC value)."""
+    """``F`` without its real poles and zeros above ``w_max`` (each factor replaced by its DC value).
+
+    Every fast real zero goes; fast real poles go fastest first as long as ``F`` stays
+    proper (a fast complex zero pair can hold one or two back).  Keeping all of them when
+    one had to stay (as before) left a prefilter pole at 16 500 rad/s on a random axis,
+    above the Nyquist frequency of 6 283 rad/s, which Tustin put at z = -0.6: a sampled
+    mode with damping 0.16.
+    """
     z, p, _ = zpk(F)
     dc = float(np.real(control.dcgain(F)))
 
-    def keep(r: np.ndarray) -> np.ndarray:
-        return r[~((np.abs(r.imag) <= 1e-9 * np.maximum(np.abs(r), 1.0)) & (np.abs(r) > w_max))]
+    def fast(r: np.ndarray) -> np.ndarray:
+        return (np.abs(r.imag) <= 1e-9 * np.maximum(np.abs(r), 1.0)) & (np.abs(r) > w_max)
 
-    z2, p2 = keep(z), keep(p)
-    if z2.size > p2.size:
-        return F  # would become improper: keep it as it is
+    z2 = z[~fast(z)]
+    room = max(p.size - z2.size, 0)  # poles that may go with F staying proper
+    drop = [i for i in np.argsort(-np.abs(p)) if fast(p)[i]][:room]
+    if z2.size == z.size and not drop:
+        return F
+    p2 = np.delete(p, drop)
     g = float(np.real(np.prod(-z2) / np.prod(-p2)))  # static gain of prod(s - z) / prod(s - p)
     if not (math.isfinite(g) and g != 0):
         return F

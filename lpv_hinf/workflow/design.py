@@ -51,7 +51,7 @@ from ..synthesis.weights import (
     standard_weights,
     zero_preserving_weights,
 )
-from .feedback_search import REGION_FLOORS, FeedbackBounds, search_load_gain
+from .feedback_search import REGION_FLOORS, FeedbackBounds, search_load_gain, violation
 from .two_dof import (
     CURRENT_RATIO,
     PositionTargets,
@@ -675,17 +675,30 @@ def _search_four_block(
     """Run the load-gain search, re-synthesize the chosen candidate with the cross-check, record it.
 
     ``evaluate(choices)`` synthesizes without the Riccati cross-check (it costs more than the
-    LMIs here); ``evaluate(choices, options)`` with the caller's options.  The search's own
-    controller is kept when that second solve fails (the region SDP is not always
+    LMIs here); ``evaluate(choices, options)`` with the caller's options.  The second solve
+    is judged like every candidate: it is delivered only when it violates the bounds no more
+    than the search's controller and its load IAE is within 1 % of it.  Otherwise, or when
+    that solve fails, the search's own controller is delivered (the region SDP is not always
     reproducible).
     """
     res = search_load_gain(evaluate, bounds, start=start, **search)
     d = res.outcome
     if options.cross_check:
         try:
-            d = evaluate(res.choices, options)[0]
+            d2, ms2 = evaluate(res.choices, options)
         except LpvHinfError:
             d.synthesis.info["cross_check"] = "second synthesis failed; the search's controller is delivered"
+        else:
+            v2 = violation(ms2, ms2[0], bounds)
+            iae2 = ms2[0].load_iae if ms2[0].stable else math.inf
+            no_worse = iae2 <= 1.01 * res.load_iae or not math.isfinite(res.load_iae)
+            if v2 <= res.violation + 1e-9 and no_worse:
+                d = d2
+            else:
+                d.synthesis.info["cross_check"] = (
+                    f"second synthesis judged worse (violation {v2:.3g} against {res.violation:.3g}, "
+                    f"load IAE {iae2:.4g} against {res.load_iae:.4g}); the search's controller is delivered"
+                )
     d.weights.params["search"] = {
         "feasible": res.feasible,
         "violation": res.violation,

@@ -71,17 +71,31 @@ class SearchResult:
     feasible: bool
     violation: float
     history: list[dict[str, float]]
+    #: the chosen candidate's nominal load IAE (inf when unstable)
+    load_iae: float = math.inf
+
+
+#: violation charged per case in which a candidate's loop is unstable (its nominal continuous
+#: loop being stable): worse than any bound's miss, but still ranked, so that an axis where
+#: every candidate fails somewhere gets the least-failing design and exit 1, not an error
+UNSTABLE_CASE_VIOLATION = 1e3
 
 
 def violation(metrics: list[LoopMetrics], nominal: LoopMetrics, bounds: FeedbackBounds) -> float:
-    """Largest relative violation of the bounds (0 when all hold; inf when unstable).
+    """Largest relative violation of the bounds (0 when all hold).
 
     Stability, damping, disk margin and the slowest time constant are taken over every
     case in ``metrics`` (the goals hold in each: continuous and discrete, nominal and
-    +30 % inertia); the noise gain is the ``nominal`` loop's.
+    +30 % inertia); the noise gain is the ``nominal`` loop's.  inf when ``nominal`` is
+    unstable; :data:`UNSTABLE_CASE_VIOLATION` per other unstable case, plus the bounds'
+    violation over the stable ones.
     """
-    if not all(m.stable for m in metrics):
+    if not nominal.stable:
         return math.inf
+    stable = [m for m in metrics if m.stable]
+    unstable = len(metrics) - len(stable)
+    if unstable:
+        return UNSTABLE_CASE_VIOLATION * unstable + violation(stable, nominal, bounds)
     z = min(m.zeta_min for m in metrics)
     dm = min(m.disk_margin for m in metrics)
     tau = max(m.slowest_time_constant for m in metrics)
@@ -198,7 +212,13 @@ def search_load_gain(
             run(floor, k[1] + step)
     k = best_key(list(cache))
     if k is None:
-        reasons = "; ".join(sorted({h.get("error", "") for h in history if "error" in h})[:3])
-        raise LpvHinfError(f"no four-block feedback could be synthesized on this axis ({reasons})")
-    v, _, _, outcome, ch = cache[k]
-    return SearchResult(ch, outcome, v == 0.0, v, history)
+        errors = sorted({h.get("error", "") for h in history if "error" in h})
+        unstable = sum(1 for h in history if "error" not in h)
+        raise LpvHinfError(
+            f"no four-block feedback could be synthesized on this axis: of {len(history)} candidates, "
+            f"{len(history) - unstable} failed in synthesis"
+            + (f" ({'; '.join(errors[:3])})" if errors else "")
+            + f" and {unstable} gave an unstable nominal loop"
+        )
+    v, iae, _, outcome, ch = cache[k]
+    return SearchResult(ch, outcome, v == 0.0, v, history, iae)
