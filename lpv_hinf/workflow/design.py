@@ -31,6 +31,7 @@ from ..analysis.baseline import (
     tune_robust_pi,
     tune_setpoint_weight,
 )
+from ..analysis.goals import GoalLimits
 from ..analysis.loops import timebase
 from ..analysis.metrics import LoopMetrics, position_metrics, velocity_metrics
 from ..errors import LpvHinfError, SpecError, SynthesisError
@@ -653,8 +654,14 @@ def reduced_velocity_loop(
 
 #: position-loop 1 % settling goal, in periods of the anti-resonance (3 / f_ar)
 POSITION_SETTLING_PERIODS = 3.0
-#: ln(100): a mode decays to 1 % in this many time constants
-ONE_PERCENT_TIME_CONSTANTS = math.log(100.0)
+#: the position search's bound on the slowest closed-loop time constant, in units of the
+#: settling goal: the creep goal's own definition (``GoalLimits.creep_factor``: no mode slower
+#: than the 1 % settling time).  It was 1 / ln(100) (the mode alone decays to 1 % within the
+#: goal), four and a half times stricter than the goal: on the paper axis and on random axis 0
+#: no candidate met it, and the search gave up damping and disk margin to come close
+#: (random axis 0: disk margin 0.79 at +30 % inertia; with the goal's bound every position
+#: goal holds there, and the paper axis's noise gain falls from 22.4 to 10 within its budget of 20)
+CREEP_TIME_CONSTANT_FACTOR = GoalLimits().creep_factor
 
 
 def _reference_cascade_metrics(axis: AxisParameters, specs: TimeSpecs, nyquist: float) -> LoopMetrics:
@@ -721,14 +728,14 @@ def _four_block_position(
     ``T_v F_v / s``: the error weight's corner sits at 0.3 ``w_0`` (the plant integrates: no
     integral action is asked of the controller), ``w_0`` is a quarter of the velocity loop's
     crossover, the noise budget NOISE_BUDGET_FACTOR times the reference PI + P cascade's, and
-    the search also bounds the slowest closed-loop time constant so that every mode decays to
-    1 % within the settling goal (no creep).
+    the search also bounds the slowest closed-loop time constant by the settling goal (no
+    creep: :data:`CREEP_TIME_CONSTANT_FACTOR`).
     """
     nyq = math.pi / options.sample_time
     budget = NOISE_BUDGET_FACTOR * cascade_noise_gain
     w0 = velocity.crossover / 4.0
     f_ar = anti_resonance(axis)[0] / (2 * math.pi)
-    tau_max = POSITION_SETTLING_PERIODS / f_ar / ONE_PERCENT_TIME_CONSTANTS
+    tau_max = CREEP_TIME_CONSTANT_FACTOR * POSITION_SETTLING_PERIODS / f_ar
     ax30 = axis.with_(link_inertia=axis.link_inertia * ROBUSTNESS_INERTIA_FACTOR)
     quick = dataclasses.replace(options, cross_check=False)
     Fv = velocity.prefilter
