@@ -396,3 +396,19 @@ def test_missing_heatmap_values_say_why():
     res = SimpleNamespace(grid=[rec(0, True, True), rec(1, True, False), rec(2, False, False)])
     assert res.grid[0].metrics.value("velocity", "link_settling_far") == pytest.approx(0.8, rel=1e-12)
     assert missing_reasons(res, "velocity", "link_settling_far") == {(1,): "not settled", (2,): "unstable"}
+
+
+def test_bode_of_a_pi_alone_takes_its_zero_as_the_scale(tmp_path):
+    """A panel whose controllers' only pole is the integrator (a four-block velocity feedback
+    that simplified to a PI, on the issue's ordinary axis) had no corner frequency and the
+    Bode plot raised on an empty array (`lpv-hinf design` exit 3).  The PI's zero, ki = 15
+    rad/s here, now sets the frequency range: two decades around it at least."""
+    K = pi_controller(2.0, 15.0)
+    Kd = control.c2d(control.ss(K), 5e-4, "tustin")
+    assert plots._corner_frequencies(control.ss(K)) == pytest.approx([15.0])
+    path = plots.plot_bode(
+        [("velocity", "A s/rad", [("PI", K, {}), ("PI, Tustin", Kd, {"ls": "--"})])],
+        tmp_path / "bode.png",
+        title="a PI alone",
+    )
+    assert path.exists() and path.stat().st_size > 0

@@ -243,13 +243,27 @@ def _corner_frequencies(*systems: control.LTI) -> np.ndarray:
         ss = control.ss(s)
         if ss.nstates == 0:
             continue
-        p = np.linalg.eigvals(np.asarray(ss.A, float))
-        if _is_discrete(ss):
-            p = p[np.abs(p) > 0]
-            p = np.log(p.astype(complex)) / float(ss.dt)
-        out.append(np.abs(p))
+        out.append(_root_frequencies(np.linalg.eigvals(np.asarray(ss.A, float)), ss))
     a = np.concatenate(out) if out else np.array([1.0])
-    return a[np.isfinite(a) & (a > 1e-6)]
+    a = a[np.isfinite(a) & (a > 1e-6)]
+    if a.size == 0:
+        # every pole an integrator (a PI: its only corner is its zero); with no zero either, 1 rad/s
+        z = [
+            _root_frequencies(np.asarray(control.zeros(control.ss(s)), complex), control.ss(s))
+            for s in systems
+            if s is not None
+        ]
+        a = np.concatenate(z) if z else np.array([])
+        a = a[np.isfinite(a) & (a > 1e-6)]
+    return a if a.size else np.array([1.0])
+
+
+def _root_frequencies(r: np.ndarray, ss: control.StateSpace) -> np.ndarray:
+    """|continuous equivalent| of poles or zeros (discrete ones through log(z) / dt)."""
+    if _is_discrete(ss):
+        r = r[np.abs(r) > 0]
+        r = np.log(r.astype(complex)) / float(ss.dt)
+    return np.abs(r)
 
 
 def _sens(L: control.LTI) -> tuple[control.StateSpace, control.StateSpace]:
