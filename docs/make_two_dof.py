@@ -18,6 +18,7 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 warnings.filterwarnings("ignore")
 
+import control  # noqa: E402
 import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")
@@ -31,6 +32,16 @@ from lpv_hinf.examples import load_example  # noqa: E402
 from lpv_hinf.workflow.design import DesignOptions, design_axis  # noqa: E402
 
 OUT = Path(__file__).parent / "figures"
+
+
+def _roots(K) -> dict[str, list[list[float]]]:
+    """Poles and zeros of a controller as [real, imaginary] pairs."""
+    K = control.ss(K)
+
+    def pairs(r):
+        return [[float(x.real), float(x.imag)] for x in np.sort_complex(r)]
+
+    return {"poles": pairs(np.linalg.eigvals(np.asarray(K.A))), "zeros": pairs(control.zeros(K))}
 
 
 def main() -> None:
@@ -86,7 +97,13 @@ def main() -> None:
             "link_overshoot_plus30": vm["continuous_plus30"].link.overshoot,
             "current_peak": vm["continuous"].current_peak,
             "prefilter": d.velocity.prefilter_info,
+            "controller": _roots(d.velocity.continuous),
+            "prefilter_order": int(control.ss(d.velocity.prefilter).nstates),
             "position": d.position.metrics["continuous"].as_dict(),
+            "position_plus30": d.position.metrics["continuous_plus30"].as_dict(),
+            "position_search": {
+                k: d.position.weights.params["search"][k] for k in ("feasible", "violation", "bounds")
+            },
         },
         "reference_pi": {"kp": ref.kp, "ki": ref.ki, "metrics": ref.metrics["continuous"].as_dict()},
         "robust_pi": {k: rob.as_dict()[k] for k in ("kp", "ki", "bounds")}

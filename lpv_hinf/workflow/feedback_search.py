@@ -47,7 +47,7 @@ LOAD_GAIN_GRID = tuple(float(x) for x in np.geomspace(0.03, 30.0, 10))
 #: refinement rounds (each: two new points at a third of the previous log step)
 REFINE_ROUNDS = 3
 #: damping floors of the LMI pole region tried by the velocity loop's search (one family each);
-#: the delivered loop must still reach ``FeedbackBounds.zeta_floor`` (0.3) at both inertias
+#: the delivered loop must still reach ``FeedbackBounds.zeta_floor`` (0.3) in every case
 REGION_FLOORS = (0.35, 0.25, 0.2)
 
 
