@@ -88,7 +88,7 @@ def test_search_prefers_the_family_that_beats_the_pi_over_a_lower_iae():
     res = search_load_gain(
         lambda ch: (ch, _family_metrics(ch)),
         FeedbackBounds(noise_budget=2.0),
-        region_floors=(0.35, 0.25),
+        families=((0.35, 1.0), (0.25, 1.0)),
         yardstick=_pi_yardstick,
     )
     # the 0.25 family has the lower IAE (0.095/k) but is 1.06 x its PI; the 0.35 family 0.5 x
@@ -100,7 +100,9 @@ def test_search_prefers_the_family_that_beats_the_pi_over_a_lower_iae():
 
 def test_search_without_a_yardstick_takes_the_lowest_iae_over_the_families():
     res = search_load_gain(
-        lambda ch: (ch, _family_metrics(ch)), FeedbackBounds(noise_budget=2.0), region_floors=(0.35, 0.25)
+        lambda ch: (ch, _family_metrics(ch)),
+        FeedbackBounds(noise_budget=2.0),
+        families=((0.35, 1.0), (0.25, 1.0)),
     )
     assert res.choices.min_damping == 0.25 and 0.8 < res.choices.load_gain <= 1.0
 
@@ -109,14 +111,14 @@ def test_search_takes_the_lowest_ratio_when_no_candidate_beats_the_pi():
     res = search_load_gain(
         lambda ch: (ch, _family_metrics(ch)),
         FeedbackBounds(noise_budget=2.0),
-        region_floors=(0.35, 0.25),
+        families=((0.35, 1.0), (0.25, 1.0)),
         yardstick=lambda m: 0.5 * _pi_yardstick(m),  # the PI is twice as good: ratios 1.0 and 2.1
     )
     assert res.choices.min_damping == 0.35
     res = search_load_gain(
         lambda ch: (ch, _family_metrics(ch)),
         FeedbackBounds(noise_budget=2.0),
-        region_floors=(0.35, 0.25),
+        families=((0.35, 1.0), (0.25, 1.0)),
         yardstick=lambda m: 0.4 * _pi_yardstick(m),  # ratios 1.25 and 2.6: still the 0.35 family
     )
     assert res.choices.min_damping == 0.35 and res.feasible

@@ -63,29 +63,36 @@ def test_four_block_weights_refuse_bad_numbers():
         four_block_weights(28.0, 1.0, FourBlockChoices(min_damping=1.5))
 
 
+def _feedback_and_its_robust_pi(axis, sample_time):
+    """The four-block velocity feedback (no prefilter), its continuous metrics, and the robust PI
+    re-tuned at those figures; the feedback's own bounds asserted on the way."""
+    d = design_velocity(
+        axis, options=DesignOptions(weights="four-block", prefilter="none", sample_time=sample_time)
+    )
+    nyq = math.pi / sample_time
+    m = velocity_metrics(axis, d.continuous, nyquist=nyq)
+    assert d.weights.params["search"]["feasible"]
+    assert m.zeta_min >= 0.3 and m.disk_margin >= 1.0
+    assert m.noise_gain <= d.weights.params["noise_budget"] * 1.001
+    rp = tune_robust_pi(
+        axis,
+        zeta_floor=m.zeta_min,
+        disk_margin_floor=m.disk_margin,
+        noise_gain_ceiling=m.noise_gain,
+        nyquist=nyq,
+    )
+    assert rp.feasible
+    return d, m, rp
+
+
 @pytest.mark.slow
 def test_paper_axis_four_block_feedback_beats_the_robust_pi_at_its_own_figures():
     """Measured on the paper axis (2026-12-18, load channel scaled by the noise budget, region
     floor searched): feedback zeta 0.42, disk margin 1.28, noise gain 1.67 A/(rad/s) (budget:
     2 x the reference PI's 0.868), load IAE 0.0519 against 0.0534 for the best PI at those
     figures (ratio 0.97)."""
-    d = design_velocity(
-        AXIS, options=DesignOptions(weights="four-block", prefilter="none", sample_time=PAPER.sample_time)
-    )
-    m = velocity_metrics(AXIS, d.continuous, nyquist=NYQ)
-    assert d.weights.params["search"]["feasible"]
-    assert m.zeta_min >= 0.3 and m.disk_margin >= 1.0
-    budget = d.weights.params["noise_budget"]
-    assert budget == pytest.approx(2.0 * 0.868, rel=0.01)  # 2 x the reference PI's noise gain
-    assert m.noise_gain <= budget * 1.001
-    rp = tune_robust_pi(
-        AXIS,
-        zeta_floor=m.zeta_min,
-        disk_margin_floor=m.disk_margin,
-        noise_gain_ceiling=m.noise_gain,
-        nyquist=NYQ,
-    )
-    assert rp.feasible
+    d, m, rp = _feedback_and_its_robust_pi(AXIS, PAPER.sample_time)
+    assert d.weights.params["noise_budget"] == pytest.approx(2.0 * 0.868, rel=0.01)  # 2 x the reference PI's
     assert m.load_iae <= 1.0 * rp.load_iae
     # +30 % link inertia: still damped and robust
     m30 = velocity_metrics(AXIS.with_(link_inertia=1.3 * AXIS.link_inertia), d.continuous, nyquist=NYQ)
@@ -103,19 +110,5 @@ def test_random_axis_four_block_feedback_beats_the_robust_pi_where_the_unit_scal
     (non-cross-checked) synthesis; the tolerance leaves a third of the measured margin."""
     from lpv_hinf.model.random_axis import random_axes
 
-    axis = random_axes(6, seed=0)[5]
-    d = design_velocity(axis, options=DesignOptions(weights="four-block", prefilter="none"))
-    nyq = math.pi / DesignOptions().sample_time
-    m = velocity_metrics(axis, d.continuous, nyquist=nyq)
-    assert d.weights.params["search"]["feasible"]
-    assert m.zeta_min >= 0.3 and m.disk_margin >= 1.0
-    assert m.noise_gain <= d.weights.params["noise_budget"] * 1.001
-    rp = tune_robust_pi(
-        axis,
-        zeta_floor=m.zeta_min,
-        disk_margin_floor=m.disk_margin,
-        noise_gain_ceiling=m.noise_gain,
-        nyquist=nyq,
-    )
-    assert rp.feasible
+    _, m, rp = _feedback_and_its_robust_pi(random_axes(6, seed=0)[5], DesignOptions().sample_time)
     assert m.load_iae <= 0.75 * rp.load_iae

@@ -63,11 +63,11 @@ class FourBlockChoices:
         simplification).
     disturbance_gain : float
         ``d_0``: the load channel's scale in units of the noise budget ``N``
-        (``W_d = d_0 N``).
+        (``W_d = d_0 N``); the velocity search tries 1 and 0.5.
     min_damping : float
         Damping floor of the LMI pole region (all closed-loop poles of the
         generalized plant); the velocity search tries several
-        (:data:`lpv_hinf.workflow.feedback_search.REGION_FLOORS`).
+        (:data:`lpv_hinf.workflow.feedback_search.FEEDBACK_FAMILIES`).
     """
 
     load_gain: float = 1.0

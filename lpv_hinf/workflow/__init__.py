@@ -58,7 +58,7 @@ _MODULES: dict[str, tuple[str, ...]] = {
         "SearchResult",
         "violation",
         "search_load_gain",
-        "REGION_FLOORS",
+        "FEEDBACK_FAMILIES",
     ),
     "gridfile": (
         "AxisFile",

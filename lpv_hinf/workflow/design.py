@@ -52,7 +52,7 @@ from ..synthesis.weights import (
     standard_weights,
     zero_preserving_weights,
 )
-from .feedback_search import REGION_FLOORS, FeedbackBounds, search_load_gain, violation
+from .feedback_search import FEEDBACK_FAMILIES, FeedbackBounds, search_load_gain, violation
 from .two_dof import (
     CURRENT_RATIO,
     PositionTargets,
@@ -485,6 +485,11 @@ def rigid_body_bandwidth(axis: AxisParameters) -> float:
     return axis.torque_constant / (axis.motor_inertia + axis.link_inertia / axis.gear_ratio**2)
 
 
+def _default_family(c: FourBlockChoices) -> bool:
+    d = FourBlockChoices()
+    return c.min_damping == d.min_damping and c.disturbance_gain == d.disturbance_gain
+
+
 def _four_block_velocity(
     axis: AxisParameters, specs: TimeSpecs, G: control.LTI, options: DesignOptions
 ) -> LoopDesign:
@@ -535,10 +540,8 @@ def _four_block_velocity(
         FeedbackBounds(budget),
         options.four_block,
         options,
-        # a region floor set by the caller is kept; the default one is searched
-        region_floors=None
-        if options.four_block.min_damping != FourBlockChoices().min_damping
-        else REGION_FLOORS,
+        # a region floor or load scale set by the caller is kept; the defaults are searched
+        families=FEEDBACK_FAMILIES if _default_family(options.four_block) else None,
         yardstick=robust_pi_iae,
     )
 

@@ -1,11 +1,12 @@
 """The free choices of the four-block feedback weights, found per axis by a search.
 
 :func:`lpv_hinf.synthesis.load_weights.four_block_weights` leaves the load gain
-``k_S`` (how hard the integrated load error is weighted) and the damping floor of
-the LMI pole region free.  Both trade load rejection against damping, noise gain
-and robustness, and where the best trade lies depends on the axis.  For each
-region floor of :data:`REGION_FLOORS` (a *family*) the search scans ``k_S`` on a
-logarithmic grid and refines around the family's best point; every candidate is
+``k_S`` (how hard the integrated load error is weighted), the damping floor of
+the LMI pole region and the load channel's scale ``d_0`` free.  They trade load
+rejection against damping, noise gain and robustness, and where the best trade
+lies depends on the axis.  For each (floor, ``d_0``) of :data:`FEEDBACK_FAMILIES`
+(a *family*) the search scans ``k_S`` on a logarithmic grid and refines around
+the family's best point; every candidate is
 synthesized (region-constrained LMIs), simplified, and then judged by the metrics
 of the delivered controller, which the H-infinity criterion does not see:
 
@@ -23,7 +24,9 @@ of the delivered controller, which the H-infinity criterion does not see:
   design reports what it misses.
 
 The pooled choice matters: a lower region floor frees noise gain and integral
-action on some axes and costs damping on others (docs/two_dof.md, random axes).
+action on some axes and costs damping on others, and the best ``d_0`` differs
+between axes too (docs/two_dof.md, measured on the paper, ordinary and random
+axes).
 """
 
 from __future__ import annotations
@@ -40,15 +43,16 @@ from ..analysis.metrics import LoopMetrics
 from ..errors import LpvHinfError
 from ..synthesis.load_weights import FourBlockChoices
 
-__all__ = ["FeedbackBounds", "SearchResult", "violation", "search_load_gain", "REGION_FLOORS"]
+__all__ = ["FeedbackBounds", "SearchResult", "violation", "search_load_gain", "FEEDBACK_FAMILIES"]
 
 #: the coarse grid of load gains (relative to the rigid-body bandwidth)
 LOAD_GAIN_GRID = tuple(float(x) for x in np.geomspace(0.03, 30.0, 10))
 #: refinement rounds (each: two new points at a third of the previous log step)
 REFINE_ROUNDS = 3
-#: damping floors of the LMI pole region tried by the velocity loop's search (one family each);
-#: the delivered loop must still reach ``FeedbackBounds.zeta_floor`` (0.3) in every case
-REGION_FLOORS = (0.35, 0.25, 0.2)
+#: the families of the velocity loop's search, ``(region floor, d_0)``: the damping floor of the
+#: LMI pole region (the delivered loop must still reach ``FeedbackBounds.zeta_floor``, 0.3, in
+#: every case) and the load channel's scale in units of the noise budget
+FEEDBACK_FAMILIES = tuple((z, d) for d in (1.0, 0.5) for z in (0.35, 0.25, 0.2))
 
 
 @dataclass(frozen=True)
@@ -118,11 +122,11 @@ def search_load_gain(
     start: FourBlockChoices = FourBlockChoices(),
     grid: tuple[float, ...] = LOAD_GAIN_GRID,
     rounds: int = REFINE_ROUNDS,
-    region_floors: tuple[float, ...] | None = None,
+    families: tuple[tuple[float, float], ...] | None = None,
     yardstick: Callable[[LoopMetrics], float] | None = None,
     progress: Callable[[int, float], None] | None = None,
 ) -> SearchResult:
-    """Search ``k_S`` (and the region floor) for the lowest load IAE within the bounds.
+    """Search ``k_S`` (and the family) for the lowest load IAE within the bounds.
 
     Parameters
     ----------
@@ -132,10 +136,11 @@ def search_load_gain(
         skipped).
     bounds : FeedbackBounds
     start : FourBlockChoices
-        The choices that are not searched (and the region floor when
-        ``region_floors`` is None).
-    region_floors : tuple of float, optional
-        One family per floor (``start.min_damping`` alone when None).
+        The choices that are not searched (and the family when ``families``
+        is None).
+    families : tuple of (float, float), optional
+        ``(min_damping, disturbance_gain)`` of each family (``start``'s alone
+        when None).
     yardstick : callable, optional
         ``nominal metrics -> load IAE`` of the robust PI at those figures; called
         for feasible candidates only.
@@ -146,21 +151,25 @@ def search_load_gain(
         When no candidate could be synthesized at all.
     """
     history: list[dict[str, float]] = []
-    # (floor, log k) -> (violation, iae, ratio to the yardstick, outcome, choices)
-    cache: dict[tuple[float, float], tuple[float, float, float, Any, FourBlockChoices]] = {}
-    floors = tuple(region_floors) if region_floors else (start.min_damping,)
+    # (family, log k) -> (violation, iae, ratio to the yardstick, outcome, choices)
+    Key = tuple[tuple[float, float], float]
+    cache: dict[Key, tuple[float, float, float, Any, FourBlockChoices]] = {}
+    fams = tuple(families) if families else ((start.min_damping, start.disturbance_gain),)
 
-    def run(floor: float, lk: float) -> None:
-        key = (floor, round(lk, 9))
+    def run(fam: tuple[float, float], lk: float) -> None:
+        key = (fam, round(lk, 9))
         if key in cache:
             return
-        ch = dataclasses.replace(start, load_gain=float(math.exp(lk)), min_damping=floor)
+        ch = dataclasses.replace(
+            start, load_gain=float(math.exp(lk)), min_damping=fam[0], disturbance_gain=fam[1]
+        )
+        tag = {"min_damping": fam[0], "disturbance_gain": fam[1], "load_gain": ch.load_gain}
         try:
             outcome, ms = evaluate(ch)
         except LpvHinfError as exc:
             cache[key] = (math.inf, math.inf, math.inf, None, ch)
             history.append(
-                {"min_damping": floor, "load_gain": ch.load_gain, "error": str(exc)[:200]}  # type: ignore[dict-item]
+                tag | {"error": str(exc)[:200]}  # type: ignore[operator]
             )
             return
         v = violation(ms, ms[0], bounds)
@@ -172,8 +181,7 @@ def search_load_gain(
         cache[key] = (v, iae, ratio, outcome, ch)
         history.append(
             {
-                "min_damping": floor,
-                "load_gain": ch.load_gain,
+                **tag,
                 "violation": v,
                 "load_iae": iae,
                 "ratio_to_robust_pi": ratio,
@@ -185,7 +193,7 @@ def search_load_gain(
         if progress is not None:
             progress(len(history), iae if v == 0 else math.inf)
 
-    def best_key(keys: list[tuple[float, float]]) -> tuple[float, float] | None:
+    def best_key(keys: list[Key]) -> Key | None:
         entries = [(cache[k], k) for k in keys]
         ok = [(c, k) for c, k in entries if c[0] == 0.0 and math.isfinite(c[1])]
         beat = [(c[1], k) for c, k in ok if c[2] <= 1.0]
@@ -199,17 +207,17 @@ def search_load_gain(
 
     logs = [math.log(g) for g in grid]
     step0 = (logs[-1] - logs[0]) / max(len(logs) - 1, 1)
-    for floor in floors:
+    for fam in fams:
         for lk in logs:
-            run(floor, lk)
+            run(fam, lk)
         step = step0
         for _ in range(rounds):
-            k = best_key([key for key in cache if key[0] == floor])
+            k = best_key([key for key in cache if key[0] == fam])
             if k is None:
                 break
             step /= 3.0
-            run(floor, k[1] - step)
-            run(floor, k[1] + step)
+            run(fam, k[1] - step)
+            run(fam, k[1] + step)
     k = best_key(list(cache))
     if k is None:
         errors = sorted({h.get("error", "") for h in history if "error" in h})
