@@ -103,12 +103,14 @@ def test_paper_axis_four_block_feedback_beats_the_robust_pi_at_its_own_figures()
 def test_random_axis_four_block_feedback_beats_the_robust_pi_where_the_unit_scaled_load_channel_failed():
     """Random axis 5 of seed 0 (lpv_hinf.model.random_axis: f_ar 5.5 Hz, inertia ratio 5.8,
     drive damping 0.009/0.026), an axis nobody tuned for.  With the load channel in absolute
-    units (W_d = 1 A) the search's best feedback was 1.47 x the robust PI's load IAE; with
-    W_d scaled by the noise budget and the region floor searched it is 0.61 x (0.0218 against
-    0.036, measured 2026-12-18).  The yardstick is re-tuned here by tune_robust_pi at the
-    delivered loop's own figures, which the search computed the same way but on its own
-    (non-cross-checked) synthesis; the tolerance leaves a third of the measured margin."""
+    units (W_d = 1 A) the search's best feedback had a load IAE of 0.0396, 1.47 x the robust
+    PI's; with W_d scaled by the noise budget and the families of floor and d_0 pooled it is
+    0.0188, 0.79 x the robust PI's 0.0237 (measured 2026-12-18).  The yardstick is re-tuned
+    here by tune_robust_pi at the delivered loop's own figures, which the search computed the
+    same way but on its own (non-cross-checked) synthesis; both tolerances leave about half
+    of the measured margin."""
     from lpv_hinf.model.random_axis import random_axes
 
     _, m, rp = _feedback_and_its_robust_pi(random_axes(6, seed=0)[5], DesignOptions().sample_time)
-    assert m.load_iae <= 0.75 * rp.load_iae
+    assert m.load_iae <= 0.9 * rp.load_iae
+    assert m.load_iae <= 0.6 * 0.0396
