@@ -236,23 +236,13 @@ def freq_mag(sys: control.LTI, w: np.ndarray) -> np.ndarray:
 
 
 def _corner_frequencies(*systems: control.LTI) -> np.ndarray:
-    out = []
-    for s in systems:
-        if s is None:
-            continue
-        ss = control.ss(s)
-        if ss.nstates == 0:
-            continue
-        out.append(_root_frequencies(np.linalg.eigvals(np.asarray(ss.A, float)), ss))
+    ss = [control.ss(s) for s in systems if s is not None]
+    out = [_root_frequencies(np.linalg.eigvals(np.asarray(s.A, float)), s) for s in ss if s.nstates]
     a = np.concatenate(out) if out else np.array([1.0])
     a = a[np.isfinite(a) & (a > 1e-6)]
     if a.size == 0:
         # every pole an integrator (a PI: its only corner is its zero); with no zero either, 1 rad/s
-        z = [
-            _root_frequencies(np.asarray(control.zeros(control.ss(s)), complex), control.ss(s))
-            for s in systems
-            if s is not None
-        ]
+        z = [_root_frequencies(np.asarray(control.zeros(s), complex), s) for s in ss]
         a = np.concatenate(z) if z else np.array([])
         a = a[np.isfinite(a) & (a > 1e-6)]
     return a if a.size else np.array([1.0])

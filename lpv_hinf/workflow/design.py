@@ -527,13 +527,7 @@ def _four_block_velocity(
 
     def robust_pi_iae(m: LoopMetrics) -> float:
         # the yardstick of the goal check (robust_baseline_design) at this candidate's figures
-        return tune_robust_pi(
-            axis,
-            zeta_floor=max(0.0, m.zeta_min),
-            disk_margin_floor=m.disk_margin,
-            noise_gain_ceiling=m.noise_gain,
-            nyquist=nyq,
-        ).load_iae
+        return _robust_pi_at(axis, m, nyq).load_iae
 
     return _search_four_block(
         evaluate,
@@ -925,6 +919,17 @@ def baseline_design(axis: AxisParameters, specs: TimeSpecs, pspecs: TimeSpecs, T
     return PIYardstick(vel, PositionP(kpp, Cp, Cpd, pm))
 
 
+def _robust_pi_at(axis: AxisParameters, m: LoopMetrics, nyquist: float) -> RobustPI:
+    """The PI with the lowest load IAE at the damping, disk margin and noise gain of loop ``m``."""
+    return tune_robust_pi(
+        axis,
+        zeta_floor=max(0.0, m.zeta_min),
+        disk_margin_floor=m.disk_margin,
+        noise_gain_ceiling=m.noise_gain,
+        nyquist=nyquist,
+    )
+
+
 def robust_baseline_design(
     axis: AxisParameters, specs: TimeSpecs, hinf_velocity: LoopMetrics, Ts: float
 ) -> PIYardstick:
@@ -934,14 +939,7 @@ def robust_baseline_design(
     gain are no worse than those of the delivered (continuous) H-infinity
     velocity loop ``hinf_velocity``; its setpoint weight tuned for the reference.
     """
-    m = hinf_velocity
-    rp = tune_robust_pi(
-        axis,
-        zeta_floor=max(0.0, m.zeta_min),
-        disk_margin_floor=m.disk_margin,
-        noise_gain_ceiling=m.noise_gain,
-        nyquist=math.pi / Ts,
-    )
+    rp = _robust_pi_at(axis, hinf_velocity, math.pi / Ts)
     b, _ = tune_setpoint_weight(axis, rp.kp, rp.ki, specs)
     ax30 = axis.with_(link_inertia=axis.link_inertia * ROBUSTNESS_INERTIA_FACTOR)
     return PIYardstick(_pi_velocity(axis, ax30, rp.kp, rp.ki, b, Ts, bounds=rp))
