@@ -124,3 +124,45 @@ def test_fast_real_poles_go_fastest_first_while_the_prefilter_stays_proper():
     w = 50.0
     r = abs(F2(1j * w) / F(1j * w))
     assert r == pytest.approx(abs(1 + 1j * w / 30000.0), rel=1e-6)
+
+
+def _error_norm(R, M, F, rho=0.3):
+    """Independent ||[M - T_l F; 0.3 (M - T_m F); rho U F; 1e-3 F]||_inf by a dense frequency
+    sweep of the transfer functions (python-control), not the synthesis plant's own algebra."""
+    w = np.logspace(-1, 5, 6000)
+    s = 1j * w
+    T = np.array([control.ss(R[i, 0])(s) for i in range(3)])
+    m = control.ss(M)(s)
+    f = control.ss(F)(s)
+    e = np.vstack([m - T[0] * f, 0.3 * (m - T[1] * f), rho * T[2] * f, 1e-3 * f])
+    return float(np.max(np.linalg.norm(e, axis=0)))
+
+
+def test_two_loop_matching_bounds_the_error_on_each_loop():
+    """One prefilter matched on the loop at the nominal and at +30 % link inertia (the robust
+    PI's loop, paper axis): its level bounds each loop's own matching error (re-measured by
+    a frequency sweep), and it is no lower than either loop's single-loop optimum (stacking
+    channels can only raise the optimum); the LMI level agrees with Riccati's."""
+    C = pi_controller(*ROBUST_PI)
+    ax30 = AXIS.with_(link_inertia=1.3 * AXIS.link_inertia)
+    loop30 = velocity_loop(ax30, C)
+    s = loop30.sys
+    idx = [loop30.index("link_velocity"), loop30.index("motor_velocity"), loop30.index("u")]
+    R30 = control.ss(s.A, s.B[:, :1], s.C[idx, :], s.D[idx, :1])
+    R0 = _r(C)
+    kw = dict(current_weight=0.3, tail_emphasis=1.0, order=20)
+    both = model_matching_prefilter([R0, R30], [0.15, 0.15], **kw)
+    singles = [model_matching_prefilter(R, 0.15, **kw) for R in (R0, R30)]
+    M = target_model(0.15)
+    # measured: 0.397 on each loop at gamma 0.411 (Riccati 0.407); single-loop optima 0.266 and
+    # 0.312.  F is scaled to F(0) = 1 after the synthesis, hence the 1 % allowance.
+    for R in (R0, R30):
+        assert _error_norm(R, M, both.prefilter) <= 1.01 * both.gamma
+    assert both.gamma >= max(r.gamma for r in singles) * (1 - 0.02)
+    if both.riccati_gamma is not None:
+        assert both.gamma == pytest.approx(both.riccati_gamma, rel=0.03)
+    # one target per loop and one weight per loop: a count mismatch is refused
+    with pytest.raises(SynthesisError, match="one target per loop"):
+        model_matching_prefilter([R0, R30], [0.15, 0.15, 0.2])
+    with pytest.raises(SynthesisError, match="weight per loop"):
+        model_matching_prefilter([R0, R30], 0.15, loop_weights=[1.0])

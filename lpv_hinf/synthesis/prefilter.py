@@ -26,6 +26,7 @@ settling time is ``MODEL_SETTLING_PRODUCT / w``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import control
@@ -64,7 +65,7 @@ class PrefilterResult:
     riccati_gamma : float or None
         Checked Riccati optimum of the same problem (cross-check).
     model_settling : float
-        1 % settling time [s] of the target ``M``.
+        1 % settling time [s] of the target ``M`` (of the first loop's, with several).
     """
 
     prefilter: control.StateSpace
@@ -111,8 +112,21 @@ def target_model(settling_time: float) -> control.StateSpace:
     return control.ss(control.tf([w * w], [1.0, 2.0 * w, w * w]))
 
 
+def _loops(R: control.StateSpace | Sequence[control.StateSpace]) -> list[control.StateSpace]:
+    """The loop models as a list (one model, or several of the same loop)."""
+    Rs = [control.ss(R)] if isinstance(R, control.LTI) else [control.ss(r) for r in R]
+    if not Rs:
+        raise SynthesisError("model matching needs at least one closed loop")
+    for r in Rs:
+        if r.ninputs != 1 or r.noutputs != 3:
+            raise SynthesisError(
+                f"model matching needs the loop's r -> [link, motor, current], got {r.noutputs}x{r.ninputs}"
+            )
+    return Rs
+
+
 def model_matching_plant(
-    R: control.StateSpace,
+    R: control.StateSpace | Sequence[control.StateSpace],
     M: control.StateSpace,
     *,
     link_weight: float = 1.0,
@@ -120,72 +134,106 @@ def model_matching_plant(
     current_weight: float = 0.0,
     effort_weight: float = 1e-3,
     tail_emphasis: float = 1.0,
+    loop_weights: Sequence[float] | None = None,
 ) -> GeneralizedPlant:
     """Generalized plant of the model-matching problem.
 
     Parameters
     ----------
-    R : StateSpace
+    R : StateSpace or sequence of StateSpace
         Closed loop from the loop's reference (after the prefilter) to
-        ``[link, motor, current]`` (three outputs, one input, stable).
-    M : StateSpace
-        Target model (SISO, stable, ``M(0) = 1``).
+        ``[link, motor, current]`` (three outputs, one input, stable).  Several
+        loops (the same feedback on the axis at several link inertias) give one
+        set of error channels each, all driven by the one prefilter: the level
+        ``gamma`` then bounds the matching error of every one of them (the
+        prefilter sees only the reference, so stacking the models is exact, not
+        a relaxation).
+    M : StateSpace or sequence of StateSpace
+        Target model (SISO, stable, ``M(0) = 1``), or one per loop of ``R``.
     link_weight, motor_weight, current_weight, effort_weight : float
         ``w_l``, ``w_m``, ``rho`` and ``delta`` of the criterion (``delta > 0``
         keeps ``D12`` of full rank).
     tail_emphasis : float
-        ``k >= 1``: the link error is weighted by ``(s + w)/(s + w/k)`` (gain
+        ``k >= 1``: the link errors are weighted by ``(s + w)/(s + w/k)`` (gain
         ``k`` at low frequency, 1 above the target's bandwidth ``w``), so a slow
         residual of the link response -- the tail a 1 % band sees -- costs
         ``k`` times more than a fast transient.
+    loop_weights : sequence of float, optional
+        A factor on the three error channels of each loop (default 1 each).
 
     Returns
     -------
     GeneralizedPlant
-        Inputs ``[r, v]``, outputs ``[z_link, z_motor, z_current, z_effort, y = r]``.
+        Inputs ``[r, v]``, outputs ``[z_link, z_motor, z_current]`` per loop, then
+        ``[z_effort, y = r]``.
     """
-    R = control.ss(R)
-    M = control.ss(M)
-    if R.ninputs != 1 or R.noutputs != 3:
-        raise SynthesisError(
-            f"model matching needs the loop's r -> [link, motor, current], got {R.noutputs}x{R.ninputs}"
+    Rs = _loops(R)
+    Ms = [control.ss(M)] * len(Rs) if isinstance(M, control.LTI) else [control.ss(m) for m in M]
+    if len(Ms) != len(Rs):
+        raise SynthesisError(f"model matching needs one target per loop: {len(Rs)} loops, {len(Ms)} targets")
+    lw = [1.0] * len(Rs) if loop_weights is None else [float(x) for x in loop_weights]
+    if len(lw) != len(Rs) or not all(math.isfinite(x) and x > 0 for x in lw):
+        raise SynthesisError(f"model matching needs one positive weight per loop, got {loop_weights!r}")
+    one = control.ss([], [], [], [[1.0]])
+    blocks = []
+    for r, Mi, k in zip(Rs, Ms, lw, strict=True):
+        wl, wm, rho = k * float(link_weight), k * float(motor_weight), k * float(current_weight)
+        Am, Bm, Cm, Dm = (np.asarray(m, float) for m in (Mi.A, Mi.B, Mi.C, Mi.D))
+        nm = Am.shape[0]
+        dm = float(Dm.reshape(()))
+        Ar, Br, Cr, Dr = (np.asarray(m, float) for m in (r.A, r.B, r.C, r.D))
+        nr = Ar.shape[0]
+        # states [x_loop, x_model]; inputs [r, v]; outputs the three errors of this loop
+        A = np.block([[Ar, np.zeros((nr, nm))], [np.zeros((nm, nr)), Am]])
+        B = np.block([[np.zeros((nr, 1)), Br], [Bm, np.zeros((nm, 1))]])
+        C = np.vstack(
+            [
+                np.hstack([-wl * Cr[0], wl * Cm[0]]),
+                np.hstack([-wm * Cr[1], wm * Cm[0]]),
+                np.hstack([rho * Cr[2], np.zeros(nm)]),
+            ]
         )
-    Ar, Br, Cr, Dr = (np.asarray(m, float) for m in (R.A, R.B, R.C, R.D))
-    Am, Bm, Cm, Dm = (np.asarray(m, float) for m in (M.A, M.B, M.C, M.D))
-    nr, nm = Ar.shape[0], Am.shape[0]
-    A = np.block([[Ar, np.zeros((nr, nm))], [np.zeros((nm, nr)), Am]])
-    B = np.block([[np.zeros((nr, 1)), Br], [Bm, np.zeros((nm, 1))]])
-    wl, wm, rho = float(link_weight), float(motor_weight), float(current_weight)
-    dm = float(Dm.reshape(()))
-    C = np.vstack(
+        D = np.array([[wl * dm, -wl * Dr[0, 0]], [wm * dm, -wm * Dr[1, 0]], [0.0, rho * Dr[2, 0]]])
+        Pi = control.ss(A, B, C, D)
+        if tail_emphasis > 1.0:
+            w = float(np.max(np.abs(np.linalg.eigvals(Am)))) if nm else 1.0
+            We = control.ss(control.tf([1.0, w], [1.0, w / float(tail_emphasis)]))
+            Pi = control.series(Pi, control.append(We, one, one))
+        blocks.append(Pi)
+    # the tail: effort and measurement (y = r) do not depend on the loops
+    tail = control.ss([], [], [], [[0.0, float(effort_weight)], [1.0, 0.0]])
+    P = blocks[0]
+    for b in blocks[1:] + [tail]:
+        P = _stack_outputs(P, b)
+    names = []
+    for i in range(len(Rs)):
+        sfx = "" if len(Rs) == 1 else f"_{i}"
+        names += [f"link_error{sfx}", f"motor_error{sfx}", f"current{sfx}"]
+    return GeneralizedPlant(P, 1, 1, 3 * len(Rs) + 1, 1, ("r",), (*names, "effort"))
+
+
+def _stack_outputs(a: control.StateSpace, b: control.StateSpace) -> control.StateSpace:
+    """``[a; b]``: the same inputs, the outputs of ``a`` above those of ``b`` (states side by side)."""
+    na, nb, m = a.nstates, b.nstates, a.ninputs
+
+    def mat(x: object, rows: int, cols: int) -> np.ndarray:
+        return np.asarray(x, float).reshape(rows, cols) if rows * cols else np.zeros((rows, cols))
+
+    A = np.block([[mat(a.A, na, na), np.zeros((na, nb))], [np.zeros((nb, na)), mat(b.A, nb, nb)]])
+    B = np.vstack([mat(a.B, na, m), mat(b.B, nb, m)])
+    C = np.block(
         [
-            np.hstack([-wl * Cr[0], wl * Cm[0]]),
-            np.hstack([-wm * Cr[1], wm * Cm[0]]),
-            np.hstack([rho * Cr[2], np.zeros(nm)]),
-            np.zeros(nr + nm),
-            np.zeros(nr + nm),
+            [mat(a.C, a.noutputs, na), np.zeros((a.noutputs, nb))],
+            [np.zeros((b.noutputs, na)), mat(b.C, b.noutputs, nb)],
         ]
     )
-    D = np.array(
-        [
-            [wl * dm, -wl * Dr[0, 0]],
-            [wm * dm, -wm * Dr[1, 0]],
-            [0.0, rho * Dr[2, 0]],
-            [0.0, float(effort_weight)],
-            [1.0, 0.0],
-        ]
-    )
-    P = control.ss(A, B, C, D)
-    if tail_emphasis > 1.0:
-        w = float(np.max(np.abs(np.linalg.eigvals(Am)))) if nm else 1.0
-        We = control.ss(control.tf([1.0, w], [1.0, w / float(tail_emphasis)]))
-        P = control.series(P, control.append(We, *([control.ss([], [], [], [[1.0]])] * 4)))
-    return GeneralizedPlant(P, 1, 1, 4, 1, ("r",), ("link_error", "motor_error", "current", "effort"))
+    D = np.vstack([mat(a.D, a.noutputs, m), mat(b.D, b.noutputs, m)])
+    return control.ss(A, B, C, D)
 
 
 def model_matching_prefilter(
-    R: control.StateSpace,
-    settling_time: float,
+    R: control.StateSpace | Sequence[control.StateSpace],
+    settling_time: float | Sequence[float],
     *,
     link_weight: float = 1.0,
     motor_weight: float = 0.3,
@@ -197,15 +245,21 @@ def model_matching_prefilter(
     min_damping: float | None = None,
     solver: str = "CLARABEL",
     backoff: float = 0.01,
+    loop_weights: Sequence[float] | None = None,
 ) -> PrefilterResult:
     """The prefilter that makes the link follow a critically damped target.
 
     Parameters
     ----------
-    R : StateSpace
-        Closed loop ``r -> [link, motor, current]`` with the feedback in place.
-    settling_time : float
-        1 % settling time [s] of the target model.
+    R : StateSpace or sequence of StateSpace
+        Closed loop ``r -> [link, motor, current]`` with the feedback in place;
+        several loops (the feedback on the axis at several link inertias): one
+        prefilter that matches the target on every one of them
+        (:func:`model_matching_plant`).
+    settling_time : float or sequence of float
+        1 % settling time [s] of the target model; with several loops, one
+        target for all or one per loop (e.g. the reference PI's own settling on
+        each axis).
     order : int
         Largest order of the delivered ``F`` (balanced truncation of the
         H-infinity solution; its Hankel singular values decay fast, since
@@ -222,27 +276,40 @@ def model_matching_prefilter(
         it keeps ``F`` from inverting a lightly damped mode.
     solver, backoff
         As :func:`lpv_hinf.synthesis.hinf.synthesize`.
+    loop_weights : sequence of float, optional
+        As :func:`model_matching_plant`.
 
     Raises
     ------
     SynthesisError
         When the loop is unstable or no stable prefilter results.
     """
-    R = control.ss(R)
-    if np.max(np.linalg.eigvals(np.asarray(R.A, float)).real, initial=-1.0) >= 0:
-        raise SynthesisError("the closed loop is not stable: no prefilter can be designed for it")
-    M = target_model(settling_time)
+    Rs = _loops(R)
+    for r in Rs:
+        if np.max(np.linalg.eigvals(np.asarray(r.A, float)).real, initial=-1.0) >= 0:
+            raise SynthesisError("the closed loop is not stable: no prefilter can be designed for it")
+    times = [float(settling_time)] if np.isscalar(settling_time) else [float(t) for t in settling_time]
+    M = [target_model(t) for t in times] if len(times) > 1 else target_model(times[0])
     gp = model_matching_plant(
-        R,
+        Rs,
         M,
         link_weight=link_weight,
         motor_weight=motor_weight,
         current_weight=current_weight,
         effort_weight=effort_weight,
         tail_emphasis=tail_emphasis,
+        loop_weights=loop_weights,
     )
     region = None if min_damping is None else PoleRegion(min_damping=float(min_damping))
-    syn = synthesize(gp, solver=solver, backoff=max(backoff, 0.05) if region else backoff, pole_region=region)
+    # the region is a refinement the caller falls back from (the plain prefilter), so only the
+    # chosen solver tries it
+    syn = synthesize(
+        gp,
+        solver=solver,
+        backoff=max(backoff, 0.05) if region else backoff,
+        pole_region=region,
+        region_solvers=(),
+    )
     F = control.ss(syn.controller)
     full = int(F.nstates)
     if full and np.max(np.linalg.eigvals(np.asarray(F.A, float)).real) >= 0:
@@ -257,4 +324,4 @@ def model_matching_prefilter(
     if not (math.isfinite(dc) and dc > 0):
         raise SynthesisError(f"the prefilter's static gain is {dc:.3g}: cannot scale it to F(0) = 1")
     F = control.ss(F.A, F.B, np.asarray(F.C) / dc, np.asarray(F.D) / dc)
-    return PrefilterResult(F, full, float(syn.gamma), syn.riccati_gamma, float(settling_time))
+    return PrefilterResult(F, full, float(syn.gamma), syn.riccati_gamma, times[0])

@@ -476,6 +476,8 @@ def _attach_prefilter(d: LoopDesign, choice: Any, Ts: float, targets: dict[str, 
         "peak_current": choice.metrics.current_peak,
         "meets_targets": choice.meets_targets,
         "candidates": choice.candidates,
+        "matched_loops": choice.matched_loops,
+        "front": list(choice.front),
     }
     return F
 

@@ -84,6 +84,12 @@ class PrefilterChoice:
     targets: ReferenceTargets
     meets_targets: bool
     candidates: int
+    #: loops the chosen prefilter was matched on (1: the nominal axis; 2: with the +30 % one)
+    matched_loops: int = 1
+    #: every candidate's figures (matched loops, settling factor, current weight, settling
+    #: time nominal and on the robust axis, peak current, miss): the trade-off the choice
+    #: was made on
+    front: tuple[dict[str, float], ...] = ()
 
 
 def reference_targets(
@@ -140,19 +146,34 @@ def _damping(sys: control.StateSpace) -> float:
     return float(np.min(-p.real / np.abs(p))) if p.size else 1.0
 
 
+def _reduced(R: control.StateSpace) -> control.StateSpace:
+    if R.nstates > SYNTHESIS_LOOP_ORDER:
+        return control.ss(control.balred(R, SYNTHESIS_LOOP_ORDER, method="truncate"))
+    return R
+
+
+#: one model-matching problem: the loops (r -> [link, motor, current]) and each one's base
+#: settling time (the target of that loop is ``factor x`` its base)
+MatchingSet = tuple[list[control.StateSpace], list[float]]
+
+
 def _tune(
-    R: control.StateSpace,
-    base_settling: float,
+    sets: list[MatchingSet],
     peak_limit: float,
-    judge: Callable[[control.LTI], tuple[float, float, LoopMetrics]],
+    judge: Callable[[control.LTI], tuple[float, float, LoopMetrics, float]],
     targets: Any,
     *,
     solver: str,
     order: int,
     nyquist: float | None = None,
 ) -> PrefilterChoice:
-    """Scan link targets and current weights; ``judge(F) -> (miss, settling, metrics)``.
+    """Scan link targets and current weights; ``judge(F) -> (miss, settling, metrics, settling_robust)``.
 
+    ``settling_robust`` is the candidate's settling time on the robust axis (NaN without
+    one); every candidate's figures go to ``PrefilterChoice.front``.
+
+    Each set of ``sets`` is one model-matching problem (one loop, or the loop at several
+    inertias with a target each); the candidates of every set are pooled and judged alike.
     With ``nyquist``, real prefilter roots above a fifth of it are removed (DC kept).
 
     A candidate whose own poles are damped less than ``PREFILTER_DAMPING`` (the loop's damping
@@ -161,49 +182,61 @@ def _tune(
     """
     best: tuple[float, float, PrefilterChoice] | None = None  # (miss, settling, choice)
     n = 0
+    front: list[dict[str, float]] = []
     max_frequency = None if nyquist is None else 0.2 * nyquist
-    if R.nstates > SYNTHESIS_LOOP_ORDER:
-        # the prefilter is synthesized on a balanced truncation of the loop (its slow, nearly
+    for loops, base in sets:
+        # the prefilter is synthesized on a balanced truncation of each loop (its slow, nearly
         # cancelling pole-zero pairs and fast modes carry no weight in the model matching) and
-        # judged on the full loop
-        R = control.ss(control.balred(R, SYNTHESIS_LOOP_ORDER, method="truncate"))
-    zeta_loop = _damping(R)
-    for factor in SETTLING_FACTORS:
-        for rho in CURRENT_WEIGHTS:
+        # judged on the full loops
+        Rs = [_reduced(r) for r in loops]
+        zeta_loop = min(_damping(r) for r in Rs)
+        for factor in SETTLING_FACTORS:
+            for rho in CURRENT_WEIGHTS:
 
-            def synth(min_damping: float | None = None) -> PrefilterResult:
-                return model_matching_prefilter(
-                    R,
-                    factor * base_settling,  # noqa: B023 (called within this iteration)
-                    current_weight=rho,  # noqa: B023
-                    order=order,
-                    solver=solver,
-                    max_frequency=max_frequency,
-                    min_damping=min_damping,
-                )
+                def synth(min_damping: float | None = None) -> PrefilterResult:
+                    return model_matching_prefilter(
+                        Rs,  # noqa: B023 (called within this iteration)
+                        [factor * b for b in base],  # noqa: B023
+                        current_weight=rho,  # noqa: B023
+                        order=order,
+                        solver=solver,
+                        max_frequency=max_frequency,
+                        min_damping=min_damping,
+                    )
 
-            try:
-                res = synth()
-            except SynthesisError:
-                continue
-            n += 1
-            if _damping(res.prefilter) < PREFILTER_DAMPING and zeta_loop > 0:
-                # the plain solution inverts a lightly damped mode: impose the damping by LMIs
                 try:
-                    res = synth(min(PREFILTER_DAMPING, 0.95 * zeta_loop))
+                    res = synth()
                 except SynthesisError:
-                    pass
-            miss, settle, m = judge(res.prefilter)
-            zf = _damping(res.prefilter)
-            miss = max(miss, (PREFILTER_DAMPING - zf) / PREFILTER_DAMPING)
-            choice = PrefilterChoice(res, rho, m, targets, miss == 0.0, n)
-            if best is None or (miss, settle) < (best[0], best[1]):
-                best = (miss, settle, choice)
-            if m.current_peak <= peak_limit:
-                break  # heavier current weights only slow this target down
+                    continue
+                n += 1
+                if _damping(res.prefilter) < PREFILTER_DAMPING and zeta_loop > 0:
+                    # the plain solution inverts a lightly damped mode: impose the damping by LMIs
+                    try:
+                        res = synth(min(PREFILTER_DAMPING, 0.95 * zeta_loop))
+                    except SynthesisError:
+                        pass
+                miss, settle, m, settle_r = judge(res.prefilter)
+                zf = _damping(res.prefilter)
+                miss = max(miss, (PREFILTER_DAMPING - zf) / PREFILTER_DAMPING)
+                front.append(
+                    {
+                        "matched_loops": len(Rs),
+                        "settling_factor": factor,
+                        "current_weight": rho,
+                        "settling_1pct": settle,
+                        "settling_1pct_plus30": settle_r,
+                        "peak_current": m.current_peak,
+                        "miss": miss,
+                    }
+                )
+                choice = PrefilterChoice(res, rho, m, targets, miss == 0.0, n, len(Rs))
+                if best is None or (miss, settle) < (best[0], best[1]):
+                    best = (miss, settle, choice)
+                if m.current_peak <= peak_limit:
+                    break  # heavier current weights only slow this target down
     if best is None:
         raise SynthesisError("no reference prefilter could be synthesized for this loop")
-    return dataclasses.replace(best[2], candidates=n)
+    return dataclasses.replace(best[2], candidates=n, front=tuple(front))
 
 
 def tune_velocity_prefilter(
@@ -214,6 +247,7 @@ def tune_velocity_prefilter(
     nyquist: float | None = None,
     solver: str = "CLARABEL",
     order: int = 8,
+    robust_matching: bool = True,
 ) -> PrefilterChoice:
     """The prefilter for the feedback ``Cv`` that meets ``targets`` fastest, or comes closest.
 
@@ -226,24 +260,46 @@ def tune_velocity_prefilter(
     the fastest candidate meeting every target (else the one missing them by
     the least, relatively).
 
+    With ``robust_matching`` (and a robust axis), a second family of candidates is
+    matched on both loops at once -- nominal and +30 % inertia, each to a target
+    ``factor x`` its own reference-PI settling time
+    (:func:`lpv_hinf.synthesis.prefilter.model_matching_plant` with two loops) -- and
+    pooled with the nominal-only ones: a prefilter tuned to cancel the nominal loop's
+    overshoot leaves a slow tail where the inertia is 30 % larger, which the judge sees
+    but the nominal criterion does not.
+
     Raises
     ------
     SynthesisError
         When no candidate prefilter could be synthesized.
     """
 
-    def judge(F: control.LTI) -> tuple[float, float, LoopMetrics]:
+    def judge(F: control.LTI) -> tuple[float, float, LoopMetrics, float]:
         m = velocity_metrics(axis, Cv, prefilter=F, nyquist=nyquist)
         miss = _miss(m, targets, targets.link_settling_1pct)
+        settle_r = math.nan
         if targets.robust_axis is not None and math.isfinite(targets.robust_link_settling_1pct):
             mr = velocity_metrics(targets.robust_axis, Cv, prefilter=F, nyquist=nyquist)
             miss = max(miss, _miss(mr, targets, targets.robust_link_settling_1pct))
+            settle_r = mr.link.settling_time_1pct if mr.link is not None else math.inf
         settle = m.link.settling_time_1pct if m.link is not None else math.inf
-        return miss, settle, m
+        return miss, settle, m, settle_r
 
+    R = _loop_r(axis, Cv)
+    sets: list[MatchingSet] = [([R], [targets.link_settling_1pct])]
+    if (
+        robust_matching
+        and targets.robust_axis is not None
+        and math.isfinite(targets.robust_link_settling_1pct)
+    ):
+        sets.append(
+            (
+                [R, _loop_r(targets.robust_axis, Cv)],
+                [targets.link_settling_1pct, targets.robust_link_settling_1pct],
+            )
+        )
     return _tune(
-        _loop_r(axis, Cv),
-        targets.link_settling_1pct,
+        sets,
         targets.peak_current,
         judge,
         targets,
@@ -305,21 +361,22 @@ def tune_position_prefilter(
     idx = [loop.index("link_position"), loop.index("motor_position"), loop.index("current")]
     R = control.ss(s.A, s.B[:, :1], s.C[idx, :], s.D[idx, :1])
 
-    def judge(F: control.LTI) -> tuple[float, float, LoopMetrics]:
+    def settling(m: LoopMetrics) -> float:
+        return max(m.link.settling_time_1pct, m.motor.settling_time_1pct) if m.link and m.motor else math.inf
+
+    def judge(F: control.LTI) -> tuple[float, float, LoopMetrics, float]:
         m = position_metrics(axis, Cv, Cp, prefilter=F, velocity_prefilter=Fv, nyquist=nyquist)
         miss = _position_miss(m, targets)
+        settle_r = math.nan
         if targets.robust_axis is not None:
             ax = targets.robust_axis
             mr = position_metrics(ax, Cv, Cp, prefilter=F, velocity_prefilter=Fv, nyquist=nyquist)
             miss = max(miss, _position_miss(mr, targets))
-        settle = (
-            max(m.link.settling_time_1pct, m.motor.settling_time_1pct) if m.link and m.motor else math.inf
-        )
-        return miss, settle, m
+            settle_r = settling(mr)
+        return miss, settling(m), m, settle_r
 
     return _tune(
-        R,
-        targets.settling_1pct,
+        [([R], [targets.settling_1pct])],
         targets.peak_current,
         judge,
         targets,
