@@ -4,7 +4,8 @@ Designs the shipped paper axis with the four-block feedback and its prefilters
 (``lpv-hinf design --example paper --weights four-block``), and draws the H-infinity loop
 beside both PI yardsticks, on one figure, under a velocity reference step (link velocity)
 and a current load step (motor-velocity error).  Writes docs/figures/two_dof_steps.png and
-docs/figures/two_dof_numbers.json; every number the tutorial quotes for this comparison
+docs/figures/two_dof_numbers.json (and the prefilter candidates' trade-off,
+docs/figures/two_dof_prefilter_front.png); every number the tutorial quotes for this comparison
 comes from that file.
 """
 
@@ -28,7 +29,9 @@ import numpy as np  # noqa: E402
 from lpv_hinf.analysis.baseline import pi_controller, setpoint_prefilter  # noqa: E402
 from lpv_hinf.analysis.loops import velocity_loop  # noqa: E402
 from lpv_hinf.analysis.metrics import step_response  # noqa: E402
+from lpv_hinf.analysis.plots import plot_prefilter_front  # noqa: E402
 from lpv_hinf.examples import load_example  # noqa: E402
+from lpv_hinf.jsonfile import json_value  # noqa: E402
 from lpv_hinf.workflow.design import DesignOptions, design_axis  # noqa: E402
 
 OUT = Path(__file__).parent / "figures"
@@ -114,7 +117,17 @@ def main() -> None:
         },
         "load_iae_ratio_to_robust_pi": fb.load_iae / rob.metrics["continuous"].load_iae,
     }
-    (OUT / "two_dof_numbers.json").write_text(json.dumps(numbers, indent=1, default=float))
+    (OUT / "two_dof_numbers.json").write_text(json.dumps(json_value(numbers), indent=1, default=float))
+    tg = d.velocity.prefilter_info["targets"]
+    front = d.velocity.prefilter_info["front"]
+    plot_prefilter_front(
+        front,
+        OUT / "two_dof_prefilter_front.png",
+        nominal_target=tg["link_settling_1pct"],
+        robust_target=tg["link_settling_1pct_plus30"],
+        chosen=front[d.velocity.prefilter_info["front_chosen"]],
+        title="Paper axis: velocity prefilter candidates (four-block feedback fixed)",
+    )
     print(json.dumps({k: v for k, v in numbers.items() if k != "hinf"}, indent=1, default=float)[:2000])
 
 

@@ -412,3 +412,24 @@ def test_bode_of_a_pi_alone_takes_its_zero_as_the_scale(tmp_path):
         title="a PI alone",
     )
     assert path.exists() and path.stat().st_size > 0
+
+
+def test_prefilter_front_draws_both_families_the_targets_and_the_choice(tmp_path, captured):
+    """The velocity prefilter's candidates, nominal against +30 % settling: one series per
+    matching family, the reference PI's settling at each inertia as lines, the delivered
+    candidate ringed; a candidate that never settled (inf) is left out, not plotted at inf."""
+    front = [
+        {"matched_loops": 1, "settling_1pct": 0.13, "settling_1pct_plus30": 0.23, "miss": 0.5},
+        {"matched_loops": 1, "settling_1pct": 0.12, "settling_1pct_plus30": math.inf, "miss": math.inf},
+        {"matched_loops": 2, "settling_1pct": 0.21, "settling_1pct_plus30": 0.19, "miss": 0.35},
+    ]
+    plots.plot_prefilter_front(
+        front, tmp_path / "front.png", nominal_target=0.156, robust_target=0.154, chosen=front[2]
+    )
+    fig = captured["front.png"]
+    check_readable(fig)
+    lines = fig["axes"][0]["lines"]
+    np.testing.assert_allclose(lines["matched on the nominal loop"][0], [0.13])
+    np.testing.assert_allclose(lines["matched on nominal and +30 %"][1], [0.19])
+    np.testing.assert_allclose(lines["delivered"][0], [0.21])
+    assert "reference PI, nominal" in fig["axes"][0]["legend"]

@@ -166,3 +166,32 @@ def test_two_loop_matching_bounds_the_error_on_each_loop():
         model_matching_prefilter([R0, R30], [0.15, 0.15, 0.2])
     with pytest.raises(SynthesisError, match="weight per loop"):
         model_matching_prefilter([R0, R30], 0.15, loop_weights=[1.0])
+
+
+@pytest.mark.slow
+def test_velocity_prefilter_pools_nominal_and_two_loop_candidates_and_records_them():
+    """With a +30 % axis the search pools candidates matched on the nominal loop alone and on
+    both loops; the delivered one is the least-missing of the recorded front, and its recorded
+    settling times are those re-measured here (lpv_hinf.analysis.metrics on the full loops)."""
+    C = pi_controller(*ROBUST_PI)
+    ax30 = AXIS.with_(link_inertia=1.3 * AXIS.link_inertia)
+    ref_pi = pi_controller(0.8677, 0.2723)
+    m_ref, m_ref30 = velocity_metrics(AXIS, ref_pi), velocity_metrics(ax30, ref_pi)
+    targets = ReferenceTargets(
+        m_ref.link.settling_time_1pct,
+        1.5 * m_ref.current_peak,
+        robust_axis=ax30,
+        robust_link_settling_1pct=m_ref30.link.settling_time_1pct,
+    )
+    choice = tune_velocity_prefilter(AXIS, C, targets)
+    front = choice.front
+    assert {r["matched_loops"] for r in front} == {1, 2}
+    assert len(front) == choice.candidates
+    best = front[choice.front_index]
+    assert best["miss"] == min(r["miss"] for r in front)
+    assert best["matched_loops"] == choice.matched_loops
+    F = choice.result.prefilter
+    m, m30 = velocity_metrics(AXIS, C, prefilter=F), velocity_metrics(ax30, C, prefilter=F)
+    assert best["settling_1pct"] == pytest.approx(m.link.settling_time_1pct, rel=1e-9)
+    assert best["settling_1pct_plus30"] == pytest.approx(m30.link.settling_time_1pct, rel=1e-9)
+    assert choice.meets_targets == (best["miss"] == 0.0)

@@ -83,6 +83,7 @@ _MODULES: dict[str, tuple[str, ...]] = {
         "plot_weights",
         "plot_responses",
         "plot_bode",
+        "plot_prefilter_front",
         "plot_tradeoff",
     ),
     "report": (

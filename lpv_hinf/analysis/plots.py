@@ -52,6 +52,7 @@ __all__ = [
     "plot_weights",
     "plot_responses",
     "plot_bode",
+    "plot_prefilter_front",
     "plot_tradeoff",
 ]
 
@@ -628,4 +629,49 @@ def plot_tradeoff(
         a.grid(True, which="both", alpha=0.3)
         a.legend(fontsize=8)
     fig.suptitle(title)
+    return save_figure(fig, path)
+
+
+def plot_prefilter_front(
+    front: Sequence[dict],
+    path: str | Path,
+    *,
+    nominal_target: float,
+    robust_target: float,
+    chosen: dict | None = None,
+    title: str = "",
+) -> Path:
+    """Every prefilter candidate's link 1 % settling: nominal against +30 % inertia.
+
+    The feedback is fixed, so this is the trade-off the reference goal is decided on: a
+    candidate meets both settling goals when it lies in the lower-left box (the
+    reference-tuned PI's settling at each inertia).  Candidates matched on the nominal loop
+    alone and on both loops are drawn apart; ``chosen`` is ringed.
+    """
+    fig, ax = plt.subplots(figsize=(6.4, 5.2), constrained_layout=True)
+    styles = {1: ("o", "C0", "matched on the nominal loop"), 2: ("s", "C1", "matched on nominal and +30 %")}
+    pts = [r for r in front if math.isfinite(r.get("settling_1pct", math.nan))]
+    for k, (mk, col, lab) in styles.items():
+        rows = [r for r in pts if r.get("matched_loops") == k and math.isfinite(r["settling_1pct_plus30"])]
+        if rows:
+            x = [r["settling_1pct"] for r in rows]
+            y = [r["settling_1pct_plus30"] for r in rows]
+            ax.plot(x, y, mk, color=col, label=lab, alpha=0.8)
+    ax.axvline(nominal_target, color="r", lw=0.9, ls="--", label="reference PI, nominal")
+    ax.axhline(robust_target, color="r", lw=0.9, ls=":", label="reference PI, +30 % inertia")
+    if chosen is not None:
+        ax.plot(
+            [chosen["settling_1pct"]],
+            [chosen["settling_1pct_plus30"]],
+            "o",
+            ms=14,
+            mfc="none",
+            mec="k",
+            label="delivered",
+        )
+    ax.set_xlabel("link 1 % settling, nominal inertia [s]")
+    ax.set_ylabel("link 1 % settling, +30 % link inertia [s]")
+    ax.set_title(title or "velocity reference prefilter candidates (feedback fixed)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
     return save_figure(fig, path)

@@ -478,6 +478,7 @@ def _attach_prefilter(d: LoopDesign, choice: Any, Ts: float, targets: dict[str, 
         "candidates": choice.candidates,
         "matched_loops": choice.matched_loops,
         "front": list(choice.front),
+        "front_chosen": choice.front_index,
     }
     return F
 

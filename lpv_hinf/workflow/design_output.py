@@ -10,7 +10,14 @@ from typing import Any
 import control
 
 from ..analysis.loops import position_loop, velocity_loop
-from ..analysis.plots import continuous_style, discrete_style, plot_bode, plot_responses, plot_weights
+from ..analysis.plots import (
+    continuous_style,
+    discrete_style,
+    plot_bode,
+    plot_prefilter_front,
+    plot_responses,
+    plot_weights,
+)
 from ..jsonfile import write_json
 from ..model.axis import axis_ss
 from .design import ROBUSTNESS_INERTIA_FACTOR, AxisDesign, position_plant_tf
@@ -235,6 +242,18 @@ def write_design_figures(d: AxisDesign, out: Path) -> dict[str, Path]:
         out / "controllers_bode.png",
         title=f"controllers, {fam} weights",
     )
+    front = v.prefilter_info.get("front") or []
+    tg = v.prefilter_info.get("targets") or {}
+    if front and math.isfinite(tg.get("link_settling_1pct_plus30", math.inf)):
+        chosen = front[int(v.prefilter_info.get("front_chosen", 0))]
+        paths["prefilter_front"] = plot_prefilter_front(
+            front,
+            out / "velocity_prefilter_front.png",
+            nominal_target=tg["link_settling_1pct"],
+            robust_target=tg["link_settling_1pct_plus30"],
+            chosen=chosen,
+            title=f"velocity prefilter candidates, {fam} weights (feedback fixed)",
+        )
     return paths
 
 

@@ -90,6 +90,8 @@ class PrefilterChoice:
     #: time nominal and on the robust axis, peak current, miss): the trade-off the choice
     #: was made on
     front: tuple[dict[str, float], ...] = ()
+    #: position of the chosen candidate in ``front``
+    front_index: int = 0
 
 
 def reference_targets(
@@ -209,8 +211,10 @@ def _tune(
                 except SynthesisError:
                     continue
                 n += 1
-                if _damping(res.prefilter) < PREFILTER_DAMPING and zeta_loop > 0:
+                if _damping(res.prefilter) < PREFILTER_DAMPING and zeta_loop > 0 and len(Rs) == 1:
                     # the plain solution inverts a lightly damped mode: impose the damping by LMIs
+                    # (one loop only: on two loops the region SDP took 15-30 s per solve on the
+                    # paper axis, and such a candidate is judged with its damping shortfall)
                     try:
                         res = synth(min(PREFILTER_DAMPING, 0.95 * zeta_loop))
                     except SynthesisError:
@@ -229,7 +233,7 @@ def _tune(
                         "miss": miss,
                     }
                 )
-                choice = PrefilterChoice(res, rho, m, targets, miss == 0.0, n, len(Rs))
+                choice = PrefilterChoice(res, rho, m, targets, miss == 0.0, n, len(Rs), (), len(front) - 1)
                 if best is None or (miss, settle) < (best[0], best[1]):
                     best = (miss, settle, choice)
                 if m.current_peak <= peak_limit:
