@@ -195,3 +195,31 @@ def test_velocity_prefilter_pools_nominal_and_two_loop_candidates_and_records_th
     assert best["settling_1pct"] == pytest.approx(m.link.settling_time_1pct, rel=1e-9)
     assert best["settling_1pct_plus30"] == pytest.approx(m30.link.settling_time_1pct, rel=1e-9)
     assert choice.meets_targets == (best["miss"] == 0.0)
+
+
+def test_loop_model_of_the_prefilter_synthesis_is_as_damped_as_the_loop():
+    """Balanced truncation to order 10 can invent a lightly damped mode (here: a loop of seven
+    modes damped 0.35-0.9 whose order-10 truncation has a mode damped 0.19; found by scanning
+    seeds of this construction).  The prefilter would invert it and put it into the reference
+    response, as it did on the paper axis's position loop (damping 0.235 against the loop's
+    0.343).  The model the prefilter is synthesized on keeps the loop's damping."""
+    from lpv_hinf.workflow.two_dof import _damping, _reduced
+
+    r = np.random.default_rng(193)
+    A = np.zeros((14, 14))
+    for k in range(7):
+        w, z = 10 ** r.uniform(1, 3), r.uniform(0.35, 0.9)
+        A[2 * k : 2 * k + 2, 2 * k : 2 * k + 2] = [[0, 1], [-w * w, -2 * z * w]]
+    R = control.ss(A, r.normal(size=(14, 1)), r.normal(size=(3, 14)), np.zeros((3, 1)))
+    assert _damping(R) == pytest.approx(0.422, abs=1e-3)
+    assert _damping(control.ss(control.balred(R, 10, method="truncate"))) < 0.2
+    Rr = _reduced(R)
+    assert 10 < Rr.nstates < 14
+    assert _damping(Rr) >= 0.3
+    # the model still describes the loop: its steady state is the loop's
+    np.testing.assert_allclose(
+        np.ravel(control.dcgain(Rr)),
+        np.ravel(control.dcgain(R)),
+        rtol=0.02,
+        atol=1e-3 * np.abs(control.dcgain(R)).max(),
+    )

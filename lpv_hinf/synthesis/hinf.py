@@ -95,16 +95,10 @@ REGION_ATTEMPTS: tuple[tuple[str, float, bool], ...] = (
 )
 
 
-def _region_synthesis(P, gp, region, solver, backoff, info, solvers=None):
-    """First verified region-constrained LMI controller over the solver/back-off attempts.
-
-    ``solvers``: the solvers the attempts after the first may use (None: every one of
-    :data:`REGION_ATTEMPTS`).
-    """
+def _region_synthesis(P, gp, region, solver, backoff, info):
+    """First verified region-constrained LMI controller over the solver/back-off attempts."""
     first = (solver, backoff, True)
-    attempts = [first] + [
-        a for a in REGION_ATTEMPTS if a[:2] != first[:2] and (solvers is None or a[0] in solvers)
-    ]
+    attempts = [first] + [a for a in REGION_ATTEMPTS if a[:2] != first[:2]]
     errors = []
     for sv, bo, ladder in attempts:
         if sv not in installed_solvers():
@@ -131,7 +125,6 @@ def synthesize(
     controller: str = "central",
     cross_check: bool = True,
     pole_region: PoleRegion | None = None,
-    region_solvers: tuple[str, ...] | None = None,
 ) -> SynthesisResult:
     """H-infinity controller for a SISO generalized plant (one measurement, one control).
 
@@ -154,10 +147,6 @@ def synthesize(
         SDP is numerically harder than the plain one, so it is tried with the
         solvers of :data:`REGION_ATTEMPTS` in turn until a verified controller
         results.
-    region_solvers : tuple of str, optional
-        Restrict those later attempts to these solvers (``()``: only ``solver``),
-        for a caller that has a fallback of its own: CVXOPT's and SCS's region
-        solves take minutes on a 20-state plant where Clarabel takes seconds.
 
     Raises
     ------
@@ -173,7 +162,7 @@ def synthesize(
     use_lmi_controller = controller == "lmi" or not riccati_ok or pole_region is not None
     info: dict[str, Any] = {}
     if pole_region is not None:
-        res = _region_synthesis(P, gp, pole_region, solver, backoff, info, region_solvers)
+        res = _region_synthesis(P, gp, pole_region, solver, backoff, info)
         timings["lmi"] = res.timings.get("total", math.nan)
         gamma_opt, gamma_used = res.gamma_opt, res.gamma
     elif use_lmi_controller:

@@ -301,15 +301,7 @@ def model_matching_prefilter(
         loop_weights=loop_weights,
     )
     region = None if min_damping is None else PoleRegion(min_damping=float(min_damping))
-    # the region is a refinement the caller falls back from (the plain prefilter), so only the
-    # chosen solver tries it
-    syn = synthesize(
-        gp,
-        solver=solver,
-        backoff=max(backoff, 0.05) if region else backoff,
-        pole_region=region,
-        region_solvers=(),
-    )
+    syn = synthesize(gp, solver=solver, backoff=max(backoff, 0.05) if region else backoff, pole_region=region)
     F = control.ss(syn.controller)
     full = int(F.nstates)
     if full and np.max(np.linalg.eigvals(np.asarray(F.A, float)).real) >= 0:

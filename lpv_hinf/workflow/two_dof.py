@@ -149,8 +149,20 @@ def _damping(sys: control.StateSpace) -> float:
 
 
 def _reduced(R: control.StateSpace) -> control.StateSpace:
-    if R.nstates > SYNTHESIS_LOOP_ORDER:
-        return control.ss(control.balred(R, SYNTHESIS_LOOP_ORDER, method="truncate"))
+    """A balanced truncation of ``R`` of order ``SYNTHESIS_LOOP_ORDER`` or more, as damped as ``R``.
+
+    The truncation can invent a mode damped less than any of the loop's own (measured on the
+    paper axis's position loop: a pair at 75 rad/s with damping 0.25 in the model of a loop
+    whose poles are all damped 0.34 or more).  The prefilter then inverts that mode, and it
+    appears, with its light damping, in the reference response of the real loop.  So the
+    order grows until the model is damped at least like the loop (up to the prefilter's
+    damping goal), or the loop itself is used.
+    """
+    goal = min(_damping(R), PREFILTER_DAMPING) * (1.0 - 1e-3)
+    for order in range(SYNTHESIS_LOOP_ORDER, R.nstates):
+        Rr = control.ss(control.balred(R, order, method="truncate"))
+        if _damping(Rr) >= goal:
+            return Rr
     return R
 
 
