@@ -171,7 +171,7 @@ def test_two_loop_matching_bounds_the_error_on_each_loop():
 @pytest.mark.slow
 def test_velocity_prefilter_pools_nominal_and_two_loop_candidates_and_records_them():
     """With a +30 % axis the search pools candidates matched on the nominal loop alone and on
-    both loops; the delivered one is the least-missing of the recorded front, and its recorded
+    both loops; the delivered one is the least-missing damped one of the recorded front, and its recorded
     settling times are those re-measured here (lpv_hinf.analysis.metrics on the full loops)."""
     C = pi_controller(*ROBUST_PI)
     ax30 = AXIS.with_(link_inertia=1.3 * AXIS.link_inertia)
@@ -188,7 +188,11 @@ def test_velocity_prefilter_pools_nominal_and_two_loop_candidates_and_records_th
     assert {r["matched_loops"] for r in front} == {1, 2}
     assert len(front) == choice.candidates
     best = front[choice.front_index]
-    assert best["miss"] == min(r["miss"] for r in front)
+    # a damped candidate (prefilter poles damped >= 0.3) ranks before any lightly damped one;
+    # among them the least worst miss wins
+    damped = [r for r in front if r["prefilter_damping"] >= 0.3] or front
+    assert best["miss"] == min(r["miss"] for r in damped)
+    assert best["prefilter_damping"] >= 0.3 or not [r for r in front if r["prefilter_damping"] >= 0.3]
     assert best["matched_loops"] == choice.matched_loops
     F = choice.result.prefilter
     m, m30 = velocity_metrics(AXIS, C, prefilter=F), velocity_metrics(ax30, C, prefilter=F)

@@ -191,10 +191,11 @@ def _tune(
     With ``nyquist``, real prefilter roots above a fifth of it are removed (DC kept).
 
     A candidate whose own poles are damped less than ``PREFILTER_DAMPING`` (the loop's damping
-    goal) counts as missing by the shortfall: a prefilter that inverts a lightly damped mode
-    would ring in the reference response of a slightly different axis.
+    goal) counts as missing by the shortfall, and ranks after every damped candidate: a
+    prefilter that inverts a lightly damped mode would ring in the reference response of a
+    slightly different axis, and its poles are closed-loop poles the damping goal counts.
     """
-    best: tuple[float, float, PrefilterChoice] | None = None  # (miss, settling, choice)
+    best: tuple[tuple[bool, float, float], PrefilterChoice] | None = None  # (rank key, choice)
     n = 0
     front: list[dict[str, float]] = []
     max_frequency = None if nyquist is None else 0.2 * nyquist
@@ -242,17 +243,22 @@ def _tune(
                         "settling_1pct": settle,
                         "settling_1pct_plus30": settle_r,
                         "peak_current": m.current_peak,
+                        "prefilter_damping": zf,
                         "miss": miss,
                     }
                 )
                 choice = PrefilterChoice(res, rho, m, targets, miss == 0.0, n, len(Rs), (), len(front) - 1)
-                if best is None or (miss, settle) < (best[0], best[1]):
-                    best = (miss, settle, choice)
+                # a damping shortfall is a goal of its own (zeta_min over every closed-loop pole,
+                # the prefilter's included, in both loops: F_v sits inside the position loop), never
+                # traded for settling: a damped candidate ranks before any lightly damped one
+                key = (zf < PREFILTER_DAMPING, miss, settle)
+                if best is None or key < best[0]:
+                    best = (key, choice)
                 if m.current_peak <= peak_limit:
                     break  # heavier current weights only slow this target down
     if best is None:
         raise SynthesisError("no reference prefilter could be synthesized for this loop")
-    return dataclasses.replace(best[2], candidates=n, front=tuple(front))
+    return dataclasses.replace(best[1], candidates=n, front=tuple(front))
 
 
 def tune_velocity_prefilter(
