@@ -84,14 +84,17 @@ class PrefilterChoice:
     targets: ReferenceTargets
     meets_targets: bool
     candidates: int
-    #: loops the chosen prefilter was matched on (1: the nominal axis; 2: with the +30 % one)
-    matched_loops: int = 1
     #: every candidate's figures (matched loops, settling factor, current weight, settling
-    #: time nominal and on the robust axis, peak current, miss): the trade-off the choice
-    #: was made on
+    #: time nominal and on the robust axis, peak current, prefilter damping, miss): the
+    #: trade-off the choice was made on
     front: tuple[dict[str, float], ...] = ()
     #: position of the chosen candidate in ``front``
     front_index: int = 0
+
+    @property
+    def matched_loops(self) -> int:
+        """Loops the chosen prefilter was matched on (1: the nominal axis; 2: with the +30 % one)."""
+        return int(self.front[self.front_index]["matched_loops"]) if self.front else 1
 
 
 def reference_targets(
@@ -247,7 +250,7 @@ def _tune(
                         "miss": miss,
                     }
                 )
-                choice = PrefilterChoice(res, rho, m, targets, miss == 0.0, n, len(Rs), (), len(front) - 1)
+                choice = PrefilterChoice(res, rho, m, targets, miss == 0.0, n, front_index=len(front) - 1)
                 # a damping shortfall is a goal of its own (zeta_min over every closed-loop pole,
                 # the prefilter's included, in both loops: F_v sits inside the position loop), never
                 # traded for settling: a damped candidate ranks before any lightly damped one
@@ -296,11 +299,13 @@ def tune_velocity_prefilter(
         When no candidate prefilter could be synthesized.
     """
 
+    robust = targets.robust_axis is not None and math.isfinite(targets.robust_link_settling_1pct)
+
     def judge(F: control.LTI) -> tuple[float, float, LoopMetrics, float]:
         m = velocity_metrics(axis, Cv, prefilter=F, nyquist=nyquist)
         miss = _miss(m, targets, targets.link_settling_1pct)
         settle_r = math.nan
-        if targets.robust_axis is not None and math.isfinite(targets.robust_link_settling_1pct):
+        if robust:
             mr = velocity_metrics(targets.robust_axis, Cv, prefilter=F, nyquist=nyquist)
             miss = max(miss, _miss(mr, targets, targets.robust_link_settling_1pct))
             settle_r = mr.link.settling_time_1pct if mr.link is not None else math.inf
@@ -309,11 +314,7 @@ def tune_velocity_prefilter(
 
     R = _loop_r(axis, Cv)
     sets: list[MatchingSet] = [([R], [targets.link_settling_1pct])]
-    if (
-        robust_matching
-        and targets.robust_axis is not None
-        and math.isfinite(targets.robust_link_settling_1pct)
-    ):
+    if robust_matching and robust:
         sets.append(
             (
                 [R, _loop_r(targets.robust_axis, Cv)],
