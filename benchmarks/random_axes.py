@@ -38,6 +38,8 @@ import sys  # noqa: E402
 import time  # noqa: E402
 import traceback  # noqa: E402
 import warnings  # noqa: E402
+from collections.abc import Iterable  # noqa: E402
+from concurrent.futures import ProcessPoolExecutor, as_completed  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
@@ -179,7 +181,7 @@ def summary_md(doc: dict[str, Any]) -> str:
         "",
     ]
     if n < planned:
-        lines += [f"**Partial run: {n} of the {planned} planned axes finished** (the seed's first {n}).", ""]
+        lines += [f"**Partial run: {n} of the {planned} planned axes finished**.", ""]
     lines += [
         "| share of axes | H∞ design | best PI |",
         "|---|---|---|",
@@ -265,29 +267,42 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--weights", choices=WEIGHT_FAMILIES, default=DesignOptions().weights)
     ap.add_argument("--out", type=Path, default=HERE / "results", help="output directory")
+    ap.add_argument("--jobs", type=int, default=1, help="axes designed at once, one process each (default 1)")
     args = ap.parse_args(argv)
     n = 10 if args.quick else args.n
     if n < 1:
         ap.error("--n must be >= 1")
+    if args.jobs < 1:
+        ap.error("--jobs must be >= 1")
     options = DesignOptions(weights=args.weights)
     axes = random_axes(n, args.seed)
     t0 = time.perf_counter()
     recs: list[dict[str, Any]] = []
     args.out.mkdir(parents=True, exist_ok=True)
-    for i, axis in enumerate(axes):
-        r = run_axis(i, axis, options)
+    pool = ProcessPoolExecutor(args.jobs) if args.jobs > 1 else None
+    if pool is None:
+        done: Iterable[Any] = (run_axis(i, axis, options) for i, axis in enumerate(axes))
+    else:
+        futures = [pool.submit(run_axis, i, a, options) for i, a in enumerate(axes)]
+        done = (f.result() for f in as_completed(futures))
+    for r in done:
         recs.append(r)
+        recs.sort(key=lambda rec: rec["index"])
+        i = len(recs) - 1
         f = r["figures"]
         state = r["status"] if r["status"] != "designed" else ("all goals" if r["goals_met"] else "missed")
         extra = "" if r["status"] != "designed" else f" ({len(r['misses'])} goals missed)"
         print(
-            f"[{i + 1}/{n}] f_ar {f['f_ar']:.2f} Hz, ratio {f['ratio']:.2f}, zeta_ar {f['zeta_ar']:.3f}: "
+            f"[{i + 1}/{n}] axis {r['index']}: f_ar {f['f_ar']:.2f} Hz, ratio {f['ratio']:.2f}, "
+            f"zeta_ar {f['zeta_ar']:.3f}: "
             f"{state}{extra} in {r['elapsed_s']:.1f} s",
             flush=True,
         )
         # written after every axis, so a run stopped early still leaves its finished axes
         doc = _document(args, n, recs, time.perf_counter() - t0)
         _write(args.out, doc)
+    if pool is not None:
+        pool.shutdown()
     k, m = doc["shares"]["goals_met"]
     print(f"every goal holds on {k} of {m} axes; wrote {args.out / 'random_axes.json'} and random_axes.md")
     return 0

@@ -488,6 +488,19 @@ def rigid_body_bandwidth(axis: AxisParameters) -> float:
     return axis.torque_constant / (axis.motor_inertia + axis.link_inertia / axis.gear_ratio**2)
 
 
+def noise_limited_bandwidth(axis: AxisParameters, noise_budget: float) -> float:
+    """``N Kt / (J_m + J_l / K_r^2)`` [rad/s]: the rigid-body crossover of a proportional gain ``N``.
+
+    The frequency scale of the four-block velocity weights.  A unit gain's crossover
+    (:func:`rigid_body_bandwidth`) depends on the unit of the current command: on random
+    physical axes it lies between 10 and 3600 rad/s while the loops cross at 25-170 rad/s, and
+    where it is far above the crossover the weight's integrating corner ``eps w_0`` sits just
+    below the crossover and asks for no integral action (docs/two_dof.md).  The crossover that
+    the noise budget ``N`` allows a proportional gain is the same on every unit system.
+    """
+    return noise_budget * rigid_body_bandwidth(axis)
+
+
 def _default_family(c: FourBlockChoices) -> bool:
     d = FourBlockChoices()
     return c.min_damping == d.min_damping and c.disturbance_gain == d.disturbance_gain
@@ -502,7 +515,7 @@ def _four_block_velocity(
     if budget is None:
         kp, ki, _ = tune_pi(axis, specs)
         budget = NOISE_BUDGET_FACTOR * velocity_metrics(axis, pi_controller(kp, ki), nyquist=nyq).noise_gain
-    w0 = rigid_body_bandwidth(axis)
+    w0 = noise_limited_bandwidth(axis, budget)
     ax30 = axis.with_(link_inertia=axis.link_inertia * ROBUSTNESS_INERTIA_FACTOR)
 
     quick = dataclasses.replace(options, cross_check=False)
