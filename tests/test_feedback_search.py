@@ -145,3 +145,42 @@ def test_a_loop_unstable_in_another_case_is_ranked_not_dropped():
     res = search_load_gain(evaluate, b)
     assert not res.feasible and res.violation == UNSTABLE_CASE_VIOLATION
     assert res.choices.load_gain < 1.0
+
+
+def test_controller_instability_counts_poles_in_the_right_half_plane_but_not_the_integrator():
+    """Reference: the damping ratio -Re(p)/|p| of the poles, by hand.  The pair +5.74 +- 84.6j
+    is the one the paper axis's feedback search chose (2026-12-18) before the bound existed."""
+    import control
+
+    from lpv_hinf.workflow.feedback_search import controller_instability
+
+    s = control.tf("s")
+    stable_pi = (2.0 * s + 30.0) / s
+    assert controller_instability(stable_pi) == 0.0
+    assert (
+        controller_instability((s + 13.4) * (s**2 + 32.8 * s + 6500) / (s * (s**2 + 53.4 * s + 10000))) == 0.0
+    )
+    pair = s**2 - 2 * 5.744 * s + (5.744**2 + 84.585**2)
+    k = controller_instability((s + 13.4) * (s**2 + 32.8 * s + 6500) / (s * pair))
+    assert k == pytest.approx(5.744 / math.hypot(5.744, 84.585), rel=1e-6)
+    assert controller_instability(1.0 / (s - 1.1)) == pytest.approx(1.0)
+
+
+def test_search_prefers_a_stable_controller_to_a_better_unstable_one():
+    """Above k = 0.5 the synthetic candidates' controllers are unstable: the search must stay
+    below, at the best stable one, although the unstable ones reject loads better."""
+    import control
+
+    s = control.tf("s")
+
+    def evaluate(ch):
+        k = ch.load_gain
+        K = 1.0 / (s - 1.0) if k > 0.5 else 1.0 / (s + 1.0)
+        return K, [_metrics(k)]
+
+    res = search_load_gain(evaluate, FeedbackBounds(noise_budget=10.0), controller_of=lambda K: K)
+    assert res.feasible
+    assert res.choices.load_gain <= 0.5
+    assert res.choices.load_gain > 0.3
+    unstable = [h for h in res.history if h["controller_instability"] > 0]
+    assert unstable and all(h["violation"] >= 1.0 for h in unstable)

@@ -23,8 +23,14 @@ axis with a small budget the noise channel stops constraining anything and the
 weights' balance depends on the axis's units (docs/two_dof.md, measured on
 random axes).
 
-``w_0`` is the rigid-body bandwidth of a unit gain, ``Kt / (J_m + J_l/K_r^2)``
-[rad/s].  The closed-loop damping is imposed by an LMI pole region
+``w_0`` is the frequency scale [rad/s].  The velocity loop passes the
+noise-limited bandwidth ``N Kt / (J_m + J_l/K_r^2)``: the rigid-body crossover of a
+proportional gain equal to the noise budget, the same in every unit of the
+current (:func:`lpv_hinf.workflow.design.noise_limited_bandwidth`).  A unit
+gain's crossover ``Kt / (J_m + J_l/K_r^2)`` is not: on random axes it lies 10 to
+3600 rad/s, and where it is far above the loop's crossover the corner ``eps w_0``
+comes up to a tenth of the crossover and no integral action is asked for.
+The closed-loop damping is imposed by an LMI pole region
 (:class:`lpv_hinf.synthesis.pole_region.PoleRegion`, Chilali-Gahinet): every
 closed-loop pole, the link's resonance included, with damping ratio at least
 ``min_damping``.  The plant-zero-preserving idea of the paper stays in force:
@@ -87,7 +93,8 @@ def four_block_weights(
     Parameters
     ----------
     w0 : float
-        Rigid-body bandwidth of a unit controller gain [rad/s].
+        Frequency scale [rad/s] of ``W_S`` (the velocity loop: the noise-limited bandwidth
+        ``N Kt / (J_m + J_l/K_r^2)``; the position loop: a quarter of the velocity crossover).
     noise_budget : float
         ``N`` [A per rad/s]: the noise gain the loop may spend.
     choices : FourBlockChoices

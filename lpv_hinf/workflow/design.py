@@ -701,7 +701,7 @@ def _search_four_block(
     that solve fails, the search's own controller is delivered (the region SDP is not always
     reproducible).
     """
-    res = search_load_gain(evaluate, bounds, start=start, **search)
+    res = search_load_gain(evaluate, bounds, start=start, controller_of=lambda c: c.continuous, **search)
     d = res.outcome
     if options.cross_check:
         try:
@@ -709,7 +709,7 @@ def _search_four_block(
         except LpvHinfError:
             d.synthesis.info["cross_check"] = "second synthesis failed; the search's controller is delivered"
         else:
-            v2 = violation(ms2, ms2[0], bounds)
+            v2 = violation(ms2, ms2[0], bounds, d2.continuous)
             iae2 = ms2[0].load_iae if ms2[0].stable else math.inf
             no_worse = iae2 <= 1.01 * res.load_iae or not math.isfinite(res.load_iae)
             if v2 <= res.violation + 1e-9 and no_worse:

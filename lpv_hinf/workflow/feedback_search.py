@@ -12,8 +12,12 @@ of the delivered controller, which the H-infinity criterion does not see:
 
 * feasible: stable at the nominal axis and with +30 % link inertia, continuous
   and sampled, with ``zeta_min >= zeta_floor`` and disk margin
-  ``>= disk_margin_floor`` in each of these four cases, and the nominal noise
-  gain ``<= noise_budget``;
+  ``>= disk_margin_floor`` in each of these four cases, the nominal noise
+  gain ``<= noise_budget``, and a stable controller (every pole but the
+  integrator in the open left half-plane: a loop opened by saturation, a
+  sensor fault or a mode switch must not leave a diverging controller state
+  behind, and the anti-windup of :mod:`lpv_hinf.implement.loop_filter` holds
+  states rather than stabilizing them);
 * with a yardstick (the load IAE of the best PI at a candidate's own damping,
   disk margin and noise gain: the robust PI of docs/metrics.md), a feasible
   candidate *beats the PI* when its load IAE is no larger than the yardstick's;
@@ -37,13 +41,21 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+import control
 import numpy as np
 
 from ..analysis.metrics import LoopMetrics
 from ..errors import LpvHinfError
 from ..synthesis.load_weights import FourBlockChoices
 
-__all__ = ["FeedbackBounds", "SearchResult", "violation", "search_load_gain", "FEEDBACK_FAMILIES"]
+__all__ = [
+    "FeedbackBounds",
+    "SearchResult",
+    "controller_instability",
+    "violation",
+    "search_load_gain",
+    "FEEDBACK_FAMILIES",
+]
 
 #: the coarse grid of load gains (relative to the rigid-body bandwidth)
 LOAD_GAIN_GRID = tuple(float(x) for x in np.geomspace(0.03, 30.0, 10))
@@ -64,6 +76,8 @@ class FeedbackBounds:
     disk_margin_floor: float = 1.0
     #: largest slowest closed-loop time constant [s] (no creep); inf: not bounded
     max_time_constant: float = math.inf
+    #: the controller's own poles (but an integrator) must lie in the open left half-plane
+    stable_controller: bool = True
 
 
 @dataclass
@@ -85,21 +99,42 @@ class SearchResult:
 UNSTABLE_CASE_VIOLATION = 1e3
 
 
-def violation(metrics: list[LoopMetrics], nominal: LoopMetrics, bounds: FeedbackBounds) -> float:
+def controller_instability(K: control.LTI) -> float:
+    """How unstable a controller is: ``max(0, -zeta)`` over its poles but ``s = 0``.
+
+    ``zeta = -Re(p) / |p|`` is a pole's damping ratio, so the number is 0 for a stable
+    controller (an integrator allowed) and lies in (0, 1] otherwise (1: a real pole in the
+    right half-plane).
+    """
+    p = np.asarray(control.poles(K), dtype=complex)
+    p = p[np.abs(p) > 1e-9 * max(1.0, float(np.max(np.abs(p), initial=1.0)))]
+    if p.size == 0:
+        return 0.0
+    return max(0.0, float(np.max(p.real / np.abs(p))))
+
+
+def violation(
+    metrics: list[LoopMetrics],
+    nominal: LoopMetrics,
+    bounds: FeedbackBounds,
+    controller: control.LTI | None = None,
+) -> float:
     """Largest relative violation of the bounds (0 when all hold).
 
     Stability, damping, disk margin and the slowest time constant are taken over every
     case in ``metrics`` (the goals hold in each: continuous and discrete, nominal and
-    +30 % inertia); the noise gain is the ``nominal`` loop's.  inf when ``nominal`` is
-    unstable; :data:`UNSTABLE_CASE_VIOLATION` per other unstable case, plus the bounds'
-    violation over the stable ones.
+    +30 % inertia); the noise gain is the ``nominal`` loop's; with ``controller`` (and
+    ``bounds.stable_controller``) its :func:`controller_instability` counts too.  inf when
+    ``nominal`` is unstable; :data:`UNSTABLE_CASE_VIOLATION` per other unstable case, plus
+    the bounds' violation over the stable ones.
     """
     if not nominal.stable:
         return math.inf
+    k_v = controller_instability(controller) if controller is not None and bounds.stable_controller else 0.0
     stable = [m for m in metrics if m.stable]
     unstable = len(metrics) - len(stable)
     if unstable:
-        return UNSTABLE_CASE_VIOLATION * unstable + violation(stable, nominal, bounds)
+        return UNSTABLE_CASE_VIOLATION * unstable + max(k_v, violation(stable, nominal, bounds))
     z = min(m.zeta_min for m in metrics)
     dm = min(m.disk_margin for m in metrics)
     tau = max(m.slowest_time_constant for m in metrics)
@@ -108,6 +143,7 @@ def violation(metrics: list[LoopMetrics], nominal: LoopMetrics, bounds: Feedback
         creep = (tau - bounds.max_time_constant) / bounds.max_time_constant
     return max(
         0.0,
+        k_v,
         (bounds.zeta_floor - z) / bounds.zeta_floor,
         (bounds.disk_margin_floor - dm) / bounds.disk_margin_floor,
         (nominal.noise_gain - bounds.noise_budget) / bounds.noise_budget,
@@ -125,6 +161,7 @@ def search_load_gain(
     families: tuple[tuple[float, float], ...] | None = None,
     yardstick: Callable[[LoopMetrics], float] | None = None,
     progress: Callable[[int, float], None] | None = None,
+    controller_of: Callable[[Any], control.LTI] | None = None,
 ) -> SearchResult:
     """Search ``k_S`` (and the family) for the lowest load IAE within the bounds.
 
@@ -144,6 +181,9 @@ def search_load_gain(
     yardstick : callable, optional
         ``nominal metrics -> load IAE`` of the robust PI at those figures; called
         for feasible candidates only.
+    controller_of : callable, optional
+        ``outcome -> controller``: the controller whose own stability
+        :func:`violation` checks (not checked when None).
 
     Raises
     ------
@@ -172,7 +212,8 @@ def search_load_gain(
                 tag | {"error": str(exc)[:200]}  # type: ignore[operator]
             )
             return
-        v = violation(ms, ms[0], bounds)
+        K = None if controller_of is None else controller_of(outcome)
+        v = violation(ms, ms[0], bounds, K)
         iae = ms[0].load_iae if ms[0].stable else math.inf
         ratio = math.nan
         if v == 0.0 and math.isfinite(iae) and yardstick is not None:
@@ -188,6 +229,7 @@ def search_load_gain(
                 "zeta_min": min(m.zeta_min for m in ms),
                 "disk_margin": min(m.disk_margin for m in ms),
                 "noise_gain": ms[0].noise_gain,
+                "controller_instability": math.nan if K is None else controller_instability(K),
             }
         )
         if progress is not None:
