@@ -126,9 +126,10 @@ def _feedback_and_its_robust_pi(axis, sample_time, four_block=FourBlockChoices()
 @pytest.mark.slow
 def test_paper_axis_four_block_feedback_beats_the_robust_pi_at_its_own_figures():
     """Measured on the paper axis (2026-12-18, load channel scaled by the noise budget, region
-    floor searched): feedback zeta 0.42, disk margin 1.28, noise gain 1.67 A/(rad/s) (budget:
-    2 x the reference PI's 0.868), load IAE 0.0519 against 0.0534 for the best PI at those
-    figures (ratio 0.97)."""
+    floor searched, noise-limited frequency scale, stable controller): feedback zeta 0.35,
+    disk margin 1.32, noise gain 1.71 A/(rad/s) (budget: 2 x the reference PI's 0.868), load
+    IAE 0.0488 against 0.0532 for the best PI at those figures (ratio 0.92; docs/tutorial.md,
+    from docs/make_two_dof.py)."""
     d, m, rp = _feedback_and_its_robust_pi(AXIS, PAPER.sample_time)
     assert d.weights.params["noise_budget"] == pytest.approx(2.0 * 0.868, rel=0.01)  # 2 x the reference PI's
     assert m.load_iae <= 1.0 * rp.load_iae
@@ -143,7 +144,9 @@ def test_random_axis_four_block_feedback_beats_the_robust_pi_where_the_unit_scal
     drive damping 0.009/0.026), an axis nobody tuned for.  With the load channel in absolute
     units (W_d = 1 A) the search's best feedback had a load IAE of 0.0396, 1.47 x the robust
     PI's; with W_d scaled by the noise budget and the families of floor and d_0 pooled it is
-    0.0188, 0.79 x the robust PI's 0.0237 (measured 2026-12-18).  The yardstick is re-tuned
+    0.0188, 0.79 x the robust PI's 0.0237, and with the noise-limited frequency scale and a
+    stable controller 0.0215 at zeta_min 0.46, 0.64 x the robust PI's 0.0336 at those figures
+    (measured 2026-12-18).  The yardstick is re-tuned
     here by tune_robust_pi at the delivered loop's own figures, which the search computed the
     same way but on its own (non-cross-checked) synthesis; both tolerances leave about half
     of the measured margin."""
