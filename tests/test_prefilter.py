@@ -227,3 +227,26 @@ def test_loop_model_of_the_prefilter_synthesis_is_as_damped_as_the_loop():
         rtol=0.02,
         atol=1e-3 * np.abs(control.dcgain(R)).max(),
     )
+
+
+def test_slow_nearly_cancelling_prefilter_dipole_is_removed_with_the_dc_gain_kept():
+    """A prefilter with a dipole at -0.173 / -0.176 rad/s (time constant 5.8 s, the one found on
+    random axis 9 of the benchmark against a settling time of 0.42 s) loses it; a dipole
+    faster than 1 / settling time, or one whose pole and zero are 10 % apart, is kept.
+    Reference: the roots and DC gain, by construction."""
+    from lpv_hinf.synthesis.prefilter import _cancel_slow_dipoles
+
+    s = control.tf("s")
+    core = 400.0 / (s**2 + 28.0 * s + 400.0)
+    slow = (s / 0.176 + 1) / (s / 0.173 + 1)
+    F = control.ss(core * slow)
+    G = _cancel_slow_dipoles(F, 1.0 / 0.42)
+    assert G.nstates == 2
+    assert float(np.real(control.dcgain(G))) == pytest.approx(1.0, rel=1e-9)
+    assert np.min(np.abs(control.poles(G))) > 1.0
+    # within the settling time's rate: kept
+    fast = (s / 17.6 + 1) / (s / 17.3 + 1)
+    assert _cancel_slow_dipoles(control.ss(core * fast), 1.0 / 0.42).nstates == 3
+    # far apart: a real lag, kept
+    lag = (s / 0.19 + 1) / (s / 0.173 + 1)
+    assert _cancel_slow_dipoles(control.ss(core * lag), 1.0 / 0.42).nstates == 3

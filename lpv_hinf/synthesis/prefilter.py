@@ -102,6 +102,54 @@ def _drop_fast_real_roots(F: control.StateSpace, w_max: float) -> control.StateS
     return control.ss(from_zpk(z2, p2, dc / g))
 
 
+#: a prefilter pole slower than ``1 / settling time`` is cancelled against a zero of the same
+#: kind closer than this fraction of its modulus (:func:`_cancel_slow_dipoles`)
+SLOW_DIPOLE_TOLERANCE = 0.05
+
+
+def _cancel_slow_dipoles(F: control.StateSpace, rate: float) -> control.StateSpace:
+    """``F`` without its slow, nearly cancelling pole-zero pairs (DC gain kept).
+
+    A pole of ``F`` slower than ``rate`` [1/s] (real, or a complex pair of that modulus) goes
+    with the nearest zero of the same kind when they are closer than
+    :data:`SLOW_DIPOLE_TOLERANCE` of the pole's modulus.  Such a dipole changes the step
+    response by about that fraction, over the pole's time constant: nothing the settling
+    within 1 % shows, but a mode slower than the settling time, which the creep goal
+    counts.  On random axis 9 of the benchmark (seed 0) the position prefilter carried one
+    with a time constant of 5.8-8.7 s against a settling time of 0.42 s (2026-12-18).
+    """
+    z, p, _ = zpk(F)
+    if p.size == 0 or z.size == 0:
+        return F
+    dc = float(np.real(control.dcgain(F)))
+    zl, pl = list(z), list(p)
+    changed = False
+    for pole in sorted(p, key=abs):
+        if abs(pole) >= rate or pole not in pl:
+            continue
+        if pole.imag < -1e-12:
+            continue  # a pair is handled through its upper member
+        real = abs(pole.imag) <= 1e-9 * max(abs(pole), 1e-12)
+        cands = [q for q in zl if (abs(q.imag) <= 1e-9 * max(abs(q), 1e-12)) == real and (real or q.imag > 0)]
+        if not cands:
+            continue
+        q = min(cands, key=lambda c: abs(c - pole))
+        if abs(q - pole) > SLOW_DIPOLE_TOLERANCE * abs(pole):
+            continue
+        for group, root in ((pl, pole), (zl, q)):
+            group.remove(root)
+            if not real:
+                group.remove(min(group, key=lambda c: abs(c - np.conj(root))))
+        changed = True
+    if not changed:
+        return F
+    zz, pp = np.array(zl, dtype=complex), np.array(pl, dtype=complex)
+    g = float(np.real(np.prod(-zz) / np.prod(-pp))) if pp.size else 1.0
+    if not (math.isfinite(g) and g != 0):
+        return F
+    return control.ss(from_zpk(zz, pp, dc / g))
+
+
 def target_model(settling_time: float) -> control.StateSpace:
     """Critically damped target ``w^2 / (s + w)^2`` settling (1 %) in ``settling_time`` seconds."""
     if not (math.isfinite(settling_time) and settling_time > 0):
@@ -268,7 +316,8 @@ def model_matching_prefilter(
         Real poles and zeros of ``F`` faster than this [rad/s] are removed
         with their static gain kept (``a/(s + a) -> 1``): they act far above
         the loop's bandwidth, and in discrete time they would land next to
-        ``z = -1``.
+        ``z = -1``.  Poles slower than ``1 / settling_time`` that nearly
+        cancel with a zero always go (:func:`_cancel_slow_dipoles`).
     min_damping : float, optional
         Impose this damping on every pole of the model-matching closed loop
         (an LMI region, :func:`lpv_hinf.synthesis.hinf.synthesize`): the
@@ -310,6 +359,8 @@ def model_matching_prefilter(
         F = control.ss(control.balred(F, order, method="truncate"))
     if max_frequency is not None and F.nstates:
         F = _drop_fast_real_roots(F, float(max_frequency))
+    if F.nstates:
+        F = _cancel_slow_dipoles(F, 1.0 / min(times))
     if F.nstates and np.max(np.linalg.eigvals(np.asarray(F.A, float)).real) >= 0:
         raise SynthesisError("the reduced prefilter is not stable")
     dc = float(np.real(control.dcgain(F)))

@@ -56,6 +56,7 @@ _MODULES: dict[str, tuple[str, ...]] = {
     "feedback_search": (
         "FeedbackBounds",
         "SearchResult",
+        "controller_instability",
         "violation",
         "search_load_gain",
         "FEEDBACK_FAMILIES",

@@ -151,6 +151,12 @@ def _damping(sys: control.StateSpace) -> float:
     return float(np.min(-p.real / np.abs(p))) if p.size else 1.0
 
 
+def _slowest_time_constant(F: control.StateSpace) -> float:
+    """``1 / min(-Re p)`` over the poles of a stable ``F`` [s] (0 for a static ``F``)."""
+    p = np.linalg.eigvals(np.asarray(F.A, float)) if F.nstates else np.array([])
+    return float(1.0 / np.min(-p.real)) if p.size else 0.0
+
+
 def _reduced(R: control.StateSpace) -> control.StateSpace:
     """A balanced truncation of ``R`` of order ``SYNTHESIS_LOOP_ORDER`` or more, as damped as ``R``.
 
@@ -197,6 +203,8 @@ def _tune(
     goal) counts as missing by the shortfall, and ranks after every damped candidate: a
     prefilter that inverts a lightly damped mode would ring in the reference response of a
     slightly different axis, and its poles are closed-loop poles the damping goal counts.
+    For the same reason a prefilter pole slower than the settling time it gives counts as a
+    miss by the creep goal's definition.
     """
     best: tuple[tuple[bool, float, float], PrefilterChoice] | None = None  # (rank key, choice)
     n = 0
@@ -238,6 +246,11 @@ def _tune(
                 miss, settle, m, settle_r = judge(res.prefilter)
                 zf = _damping(res.prefilter)
                 miss = max(miss, (PREFILTER_DAMPING - zf) / PREFILTER_DAMPING)
+                # the creep goal's definition on the prefilter's own poles: none slower than the
+                # settling time it gives (they are poles of the reference path)
+                tau_f = _slowest_time_constant(res.prefilter)
+                if math.isfinite(settle) and settle > 0:
+                    miss = max(miss, (tau_f - settle) / settle)
                 front.append(
                     {
                         "matched_loops": len(Rs),
