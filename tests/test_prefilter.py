@@ -234,19 +234,19 @@ def test_slow_nearly_cancelling_prefilter_dipole_is_removed_with_the_dc_gain_kep
     random axis 9 of the benchmark against a settling time of 0.42 s) loses it; a dipole
     faster than 1 / settling time, or one whose pole and zero are 10 % apart, is kept.
     Reference: the roots and DC gain, by construction."""
-    from lpv_hinf.synthesis.prefilter import _cancel_slow_dipoles
+    from lpv_hinf.synthesis.prefilter import cancel_slow_dipoles
 
     s = control.tf("s")
     core = 400.0 / (s**2 + 28.0 * s + 400.0)
     slow = (s / 0.176 + 1) / (s / 0.173 + 1)
     F = control.ss(core * slow)
-    G = _cancel_slow_dipoles(F, 1.0 / 0.42)
+    G = cancel_slow_dipoles(F, 1.0 / 0.42)
     assert G.nstates == 2
     assert float(np.real(control.dcgain(G))) == pytest.approx(1.0, rel=1e-9)
     assert np.min(np.abs(control.poles(G))) > 1.0
     # within the settling time's rate: kept
     fast = (s / 17.6 + 1) / (s / 17.3 + 1)
-    assert _cancel_slow_dipoles(control.ss(core * fast), 1.0 / 0.42).nstates == 3
+    assert cancel_slow_dipoles(control.ss(core * fast), 1.0 / 0.42).nstates == 3
     # far apart: a real lag, kept
     lag = (s / 0.19 + 1) / (s / 0.173 + 1)
-    assert _cancel_slow_dipoles(control.ss(core * lag), 1.0 / 0.42).nstates == 3
+    assert cancel_slow_dipoles(control.ss(core * lag), 1.0 / 0.42).nstates == 3

@@ -83,6 +83,8 @@ _MODULES: dict[str, tuple[str, ...]] = {
     "prefilter": (
         "MODEL_SETTLING_PRODUCT",
         "PrefilterResult",
+        "SLOW_DIPOLE_TOLERANCE",
+        "cancel_slow_dipoles",
         "target_model",
         "model_matching_plant",
         "model_matching_prefilter",

@@ -41,6 +41,8 @@ from .pole_region import PoleRegion
 __all__ = [
     "MODEL_SETTLING_PRODUCT",
     "PrefilterResult",
+    "SLOW_DIPOLE_TOLERANCE",
+    "cancel_slow_dipoles",
     "target_model",
     "model_matching_plant",
     "model_matching_prefilter",
@@ -103,20 +105,22 @@ def _drop_fast_real_roots(F: control.StateSpace, w_max: float) -> control.StateS
 
 
 #: a prefilter pole slower than ``1 / settling time`` is cancelled against a zero of the same
-#: kind closer than this fraction of its modulus (:func:`_cancel_slow_dipoles`)
+#: kind closer than this fraction of its modulus (:func:`cancel_slow_dipoles`)
 SLOW_DIPOLE_TOLERANCE = 0.05
 
 
-def _cancel_slow_dipoles(F: control.StateSpace, rate: float) -> control.StateSpace:
+def cancel_slow_dipoles(F: control.StateSpace, rate: float) -> control.StateSpace:
     """``F`` without its slow, nearly cancelling pole-zero pairs (DC gain kept).
 
     A pole of ``F`` slower than ``rate`` [1/s] (real, or a complex pair of that modulus) goes
     with the nearest zero of the same kind when they are closer than
     :data:`SLOW_DIPOLE_TOLERANCE` of the pole's modulus.  Such a dipole changes the step
-    response by about that fraction, over the pole's time constant: nothing the settling
-    within 1 % shows, but a mode slower than the settling time, which the creep goal
-    counts.  On random axis 9 of the benchmark (seed 0) the position prefilter carried one
-    with a time constant of 5.8-8.7 s against a settling time of 0.42 s (2026-12-18).
+    response by up to about that fraction, over the pole's time constant, and is a mode
+    slower than the settling time, which the creep goal counts.  It may also be there on
+    purpose, inverting a slow dipole of the loop, so the caller judges ``F`` with and
+    without it (:func:`lpv_hinf.workflow.two_dof.tune_velocity_prefilter`).  On random
+    axis 9 of the benchmark (seed 0) the position prefilter carried one with a time
+    constant of 5.8-8.7 s against a settling time of 0.42 s (2026-12-18).
     """
     z, p, _ = zpk(F)
     if p.size == 0 or z.size == 0:
@@ -316,8 +320,7 @@ def model_matching_prefilter(
         Real poles and zeros of ``F`` faster than this [rad/s] are removed
         with their static gain kept (``a/(s + a) -> 1``): they act far above
         the loop's bandwidth, and in discrete time they would land next to
-        ``z = -1``.  Poles slower than ``1 / settling_time`` that nearly
-        cancel with a zero always go (:func:`_cancel_slow_dipoles`).
+        ``z = -1``.
     min_damping : float, optional
         Impose this damping on every pole of the model-matching closed loop
         (an LMI region, :func:`lpv_hinf.synthesis.hinf.synthesize`): the
@@ -359,8 +362,6 @@ def model_matching_prefilter(
         F = control.ss(control.balred(F, order, method="truncate"))
     if max_frequency is not None and F.nstates:
         F = _drop_fast_real_roots(F, float(max_frequency))
-    if F.nstates:
-        F = _cancel_slow_dipoles(F, 1.0 / min(times))
     if F.nstates and np.max(np.linalg.eigvals(np.asarray(F.A, float)).real) >= 0:
         raise SynthesisError("the reduced prefilter is not stable")
     dc = float(np.real(control.dcgain(F)))

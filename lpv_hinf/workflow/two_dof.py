@@ -30,7 +30,7 @@ from ..analysis.metrics import (
 )
 from ..errors import SynthesisError
 from ..model.axis import AxisParameters
-from ..synthesis.prefilter import PrefilterResult, model_matching_prefilter
+from ..synthesis.prefilter import PrefilterResult, cancel_slow_dipoles, model_matching_prefilter
 from ..synthesis.specs import TimeSpecs
 
 __all__ = [
@@ -52,6 +52,8 @@ SETTLING_FACTORS = (0.95, 0.85, 0.75)
 SYNTHESIS_LOOP_ORDER = 10
 #: smallest damping ratio of the prefilter's own poles (the loops' damping goal)
 PREFILTER_DAMPING = 0.3
+#: how much larger a candidate's relative miss may get when its slow prefilter dipole is removed
+DIPOLE_MISS_SLACK = 0.01
 #: current weights tried (rho of the model-matching criterion), from light to heavy
 CURRENT_WEIGHTS = (0.1, 0.3, 1.0)
 
@@ -151,12 +153,6 @@ def _damping(sys: control.StateSpace) -> float:
     return float(np.min(-p.real / np.abs(p))) if p.size else 1.0
 
 
-def _slowest_time_constant(F: control.StateSpace) -> float:
-    """``1 / min(-Re p)`` over the poles of a stable ``F`` [s] (0 for a static ``F``)."""
-    p = np.linalg.eigvals(np.asarray(F.A, float)) if F.nstates else np.array([])
-    return float(1.0 / np.min(-p.real)) if p.size else 0.0
-
-
 def _reduced(R: control.StateSpace) -> control.StateSpace:
     """A balanced truncation of ``R`` of order ``SYNTHESIS_LOOP_ORDER`` or more, as damped as ``R``.
 
@@ -203,8 +199,8 @@ def _tune(
     goal) counts as missing by the shortfall, and ranks after every damped candidate: a
     prefilter that inverts a lightly damped mode would ring in the reference response of a
     slightly different axis, and its poles are closed-loop poles the damping goal counts.
-    For the same reason a prefilter pole slower than the settling time it gives counts as a
-    miss by the creep goal's definition.
+    A slow, nearly cancelling pole-zero pair of a candidate is removed when the measured
+    miss allows (:func:`lpv_hinf.synthesis.prefilter.cancel_slow_dipoles`).
     """
     best: tuple[tuple[bool, float, float], PrefilterChoice] | None = None  # (rank key, choice)
     n = 0
@@ -244,13 +240,17 @@ def _tune(
                     except SynthesisError:
                         pass
                 miss, settle, m, settle_r = judge(res.prefilter)
+                # a slow, nearly cancelling pole-zero pair of F is a mode slower than the settling
+                # time (the creep goal counts it) unless it inverts one of the loop's: F without
+                # it is delivered when its measured miss is no worse than DIPOLE_MISS_SLACK
+                lean = cancel_slow_dipoles(res.prefilter, 1.0 / min(factor * b for b in base))
+                if lean is not res.prefilter:
+                    judged = judge(lean)
+                    if judged[0] <= miss + DIPOLE_MISS_SLACK:
+                        res = dataclasses.replace(res, prefilter=lean)
+                        miss, settle, m, settle_r = judged
                 zf = _damping(res.prefilter)
                 miss = max(miss, (PREFILTER_DAMPING - zf) / PREFILTER_DAMPING)
-                # the creep goal's definition on the prefilter's own poles: none slower than the
-                # settling time it gives (they are poles of the reference path)
-                tau_f = _slowest_time_constant(res.prefilter)
-                if math.isfinite(settle) and settle > 0:
-                    miss = max(miss, (tau_f - settle) / settle)
                 front.append(
                     {
                         "matched_loops": len(Rs),
