@@ -606,9 +606,12 @@ def recover_controller(
 #: fails the independent closed-loop check, the next larger back-off is tried.
 BACKOFF_LADDER: tuple[float, ...] = (0.01, 0.05, 0.15, 0.5, 1.0)
 
-#: Largest back-off at which :func:`hinfsyn_lmi` tries the coarse first solve's point as
-#: the centre before the centring SDP.
-_COARSE_CENTRE_MAX_BACKOFF = 0.05
+#: Largest back-off at which :func:`hinfsyn_lmi` tries a cheap centre (the coarse first
+#: solve's point, or the optimum's ``(R, S)`` scaled up) before the centring SDP.  Above it
+#: the caller asked for room, i.e. for a well-conditioned controller, and only the SDP centre
+#: gives one: on Skogestad-Postlethwaite ex. 2.11 at a 15 % back-off the scaled optimum's
+#: controller has a pole at 2.5e6 rad/s, the SDP centre's at 5e4 (cvxpy 1.9 / Clarabel 0.11).
+_CHEAP_CENTRE_MAX_BACKOFF = 0.05
 
 #: Default relative back-off of :func:`hinfsyn_lmi` (see its docstring).
 DEFAULT_BACKOFF = 0.01
@@ -695,7 +698,8 @@ def hinfsyn_lmi(
         ``"auto"`` (default): first the optimum's ``(R, S)`` scaled by
         ``1 + backoff / 2``, kept when it satisfies the three LMIs strictly at
         the level and its explicit controller passes the check (no SDP), else
-        the SDP centre.
+        the SDP centre; above a 5 % back-off always the SDP centre (a larger
+        back-off is asked for conditioning, which the cheap centre lacks).
     polish : bool
         One more stage-1 solve by CVXOPT in the best coordinates (see
         :func:`lmi_gamma`); a more accurate ``gamma_opt`` on nearly singular
@@ -902,17 +906,17 @@ def hinfsyn_lmi(
 
         for b in rungs:
             level = max(gamma_opt * (1.0 + b), 1e-3 * b * gscale)
-            if b > 0 and centring == "auto" and "explicit" in methods:
+            if 0 < b <= _CHEAP_CENTRE_MAX_BACKOFF and centring == "auto" and "explicit" in methods:
                 # cheap centre first: the optimum's (R, S) scaled up by half the back-off, kept
                 # only when it satisfies the three LMIs strictly at the level (no SDP)
                 # After the normalized solve its optimum sits on the singular face of the LMIs,
                 # and its scaled copy gives controllers with poles ~100 times faster than the
                 # SDP centre's (Skogestad-Postlethwaite ex. 2.11: 9e4 against 5e2 rad/s); the
                 # coarse first solve's interior point (about 1e-3 above the optimum) is the
-                # cheap centre then, for small back-offs only (it is no centre of a far level).
+                # cheap centre then.  Both only for small back-offs (_CHEAP_CENTRE_MAX_BACKOFF).
                 cands = []
                 if "coarse" in extra:
-                    if b <= _COARSE_CENTRE_MAX_BACKOFF and extra["coarse"][0] < level:
+                    if extra["coarse"][0] < level:
                         cands.append((extra["coarse"][1], extra["coarse"][2], "coarse"))
                 else:
                     cands.append(((1.0 + 0.5 * b) * R0, (1.0 + 0.5 * b) * S0, "scaled"))
