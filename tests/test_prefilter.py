@@ -250,3 +250,25 @@ def test_slow_nearly_cancelling_prefilter_dipole_is_removed_with_the_dc_gain_kep
     # far apart: a real lag, kept
     lag = (s / 0.19 + 1) / (s / 0.173 + 1)
     assert cancel_slow_dipoles(control.ss(core * lag), 1.0 / 0.42).nstates == 3
+
+
+def test_prefilter_does_not_depend_on_the_unit_of_the_current():
+    """The same paper axis and robust PI, once with the current in A and once in mA (torque
+    constant / 1000, controller and peak-current target x 1000): the current weights count in
+    units of the target, so the same prefilter results.  With the weight in A the mA problem
+    weighs the current 1000 x heavier (measured: link settling 0.98 s against 0.15 s).
+    Reference: the A problem itself; tolerances 0.1 % on gamma, 1 % on the step (two SDP solves;
+    measured 0.03 % and 0.1 %)."""
+    ref_pi = pi_controller(0.8677, 0.2723)
+    peak = 1.5 * velocity_metrics(AXIS, ref_pi).current_peak
+    amps = tune_velocity_prefilter(AXIS, pi_controller(*ROBUST_PI), ReferenceTargets(0.1564, peak))
+    axis_ma = AXIS.with_(torque_constant=AXIS.torque_constant / 1000.0)
+    C_ma = pi_controller(1000.0 * ROBUST_PI[0], 1000.0 * ROBUST_PI[1])
+    milli = tune_velocity_prefilter(axis_ma, C_ma, ReferenceTargets(0.1564, 1000.0 * peak))
+    assert milli.current_weight == amps.current_weight
+    # the same model-matching problem: the same optimum (its solution F is not unique: two
+    # solves at the same level differ above the loop's bandwidth), the same step
+    assert milli.result.gamma == pytest.approx(amps.result.gamma, rel=1e-3)
+    settle = amps.metrics.link.settling_time_1pct
+    assert milli.metrics.link.settling_time_1pct == pytest.approx(settle, rel=1e-2)
+    assert milli.metrics.current_peak == pytest.approx(1000.0 * amps.metrics.current_peak, rel=1e-2)

@@ -54,7 +54,12 @@ SYNTHESIS_LOOP_ORDER = 10
 PREFILTER_DAMPING = 0.3
 #: how much larger a candidate's relative miss may get when its slow prefilter dipole is removed
 DIPOLE_MISS_SLACK = 0.01
-#: current weights tried (rho of the model-matching criterion), from light to heavy
+#: current weights tried, from light to heavy: rho of the model-matching criterion in units of
+#: the peak-current target (a current at the target costs rho, a unit link error 1), so that
+#: the weight means the same on every axis and in every unit of the current.  In A (per rad or
+#: per rad/s of reference) rho = 0.1 was negligible on an axis whose target is 6.6 mA per rad/s
+#: (random axis 6) and dominated a position loop whose target is 368 A/rad (random axis 8: its
+#: prefilter settled in 6.7 / f_ar, matching error 3.4; in units of the target 3.1 / f_ar, 0.10)
 CURRENT_WEIGHTS = (0.1, 0.3, 1.0)
 
 
@@ -171,6 +176,12 @@ def _reduced(R: control.StateSpace) -> control.StateSpace:
     return R
 
 
+def _current_scaled(R: control.StateSpace, unit: float) -> control.StateSpace:
+    """``R`` (``r -> [link, motor, current]``) with its current output multiplied by ``unit``."""
+    k = np.diag([1.0, 1.0, unit])
+    return control.ss(R.A, R.B, k @ np.asarray(R.C), k @ np.asarray(R.D))
+
+
 #: one model-matching problem: the loops (r -> [link, motor, current]) and each one's base
 #: settling time (the target of that loop is ``factor x`` its base)
 MatchingSet = tuple[list[control.StateSpace], list[float]]
@@ -206,11 +217,14 @@ def _tune(
     n = 0
     front: list[dict[str, float]] = []
     max_frequency = None if nyquist is None else 0.2 * nyquist
+    # the current output in units of its target (CURRENT_WEIGHTS), before the truncation too:
+    # the balanced truncation weighs the outputs by their size
+    current_unit = 1.0 / peak_limit if math.isfinite(peak_limit) and peak_limit > 0 else 1.0
     for loops, base in sets:
         # the prefilter is synthesized on a balanced truncation of each loop (its slow, nearly
         # cancelling pole-zero pairs and fast modes carry no weight in the model matching) and
         # judged on the full loops
-        Rs = [_reduced(r) for r in loops]
+        Rs = [_reduced(_current_scaled(r, current_unit)) for r in loops]
         zeta_loop = min(_damping(r) for r in Rs)
         for factor in SETTLING_FACTORS:
             for rho in CURRENT_WEIGHTS:
