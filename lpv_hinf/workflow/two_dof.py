@@ -61,11 +61,6 @@ DIPOLE_MISS_SLACK = 0.01
 #: (random axis 6) and dominated a position loop whose target is 368 A/rad (random axis 8: its
 #: prefilter settled in 6.7 / f_ar, matching error 3.4; in units of the target 3.1 / f_ar, 0.10)
 CURRENT_WEIGHTS = (0.1, 0.3, 1.0)
-#: the position prefilter's current weights (same unit): the whole ladder is judged, with no
-#: stop at the first that fits the peak current.  The settling is not monotone in the weight:
-#: on random axis 4 of the quick benchmark (target 0.85 x 3 / f_ar) the weights 0.1 ... 10
-#: gave 6.5, 6.5, 9.4, 2.9 and 5.3 / f_ar, and only 3 met every position target
-POSITION_CURRENT_WEIGHTS = (0.1, 0.3, 1.0, 3.0, 10.0)
 
 
 @dataclass(frozen=True)
@@ -201,8 +196,6 @@ def _tune(
     solver: str,
     order: int,
     nyquist: float | None = None,
-    weights: tuple[float, ...] = CURRENT_WEIGHTS,
-    early_stop: bool = True,
 ) -> PrefilterChoice:
     """Scan link targets and current weights; ``judge(F) -> (miss, settling, metrics, settling_robust)``.
 
@@ -212,16 +205,11 @@ def _tune(
     Each set of ``sets`` is one model-matching problem (one loop, or the loop at several
     inertias with a target each); the candidates of every set are pooled and judged alike.
     With ``nyquist``, real prefilter roots above a fifth of it are removed (DC kept).
-    For each target the current ``weights`` are tried from light to heavy; with
-    ``early_stop`` the first whose peak current fits ends that target's scan.
 
     A candidate whose own poles are damped less than ``PREFILTER_DAMPING`` (the loop's damping
     goal) counts as missing by the shortfall, and ranks after every damped candidate: a
     prefilter that inverts a lightly damped mode would ring in the reference response of a
     slightly different axis, and its poles are closed-loop poles the damping goal counts.
-    On one loop such a candidate is synthesized again with that damping imposed by LMIs
-    (a region SDP, 10-20 times the cost of the plain solve; the plain solution's step does
-    not predict the damped one's, so every such candidate is solved again).
     A slow, nearly cancelling pole-zero pair of a candidate is removed when the measured
     miss allows (:func:`lpv_hinf.synthesis.prefilter.cancel_slow_dipoles`).
     """
@@ -232,81 +220,71 @@ def _tune(
     # the current output in units of its target (CURRENT_WEIGHTS), before the truncation too:
     # the balanced truncation weighs the outputs by their size
     current_unit = 1.0 / peak_limit if math.isfinite(peak_limit) and peak_limit > 0 else 1.0
-
-    def consider(
-        res: PrefilterResult, Rs: list[control.StateSpace], factor: float, rho: float, base: list[float]
-    ) -> LoopMetrics:
-        """Judge one candidate, record it on the front, keep it if it ranks first; its step."""
-        nonlocal best
-        miss, settle, m, settle_r = judge(res.prefilter)
-        # a slow, nearly cancelling pole-zero pair of F is a mode slower than the settling
-        # time (the creep goal counts it) unless it inverts one of the loop's: F without
-        # it is delivered when its measured miss is no worse than DIPOLE_MISS_SLACK
-        lean = cancel_slow_dipoles(res.prefilter, 1.0 / min(factor * b for b in base))
-        if lean is not res.prefilter:
-            judged = judge(lean)
-            if judged[0] <= miss + DIPOLE_MISS_SLACK:
-                res = dataclasses.replace(res, prefilter=lean)
-                miss, settle, m, settle_r = judged
-        zf = _damping(res.prefilter)
-        miss = max(miss, (PREFILTER_DAMPING - zf) / PREFILTER_DAMPING)
-        front.append(
-            {
-                "matched_loops": len(Rs),
-                "settling_factor": factor,
-                "current_weight": rho,
-                "settling_1pct": settle,
-                "settling_1pct_plus30": settle_r,
-                "peak_current": m.current_peak,
-                "prefilter_damping": zf,
-                "miss": miss,
-            }
-        )
-        choice = PrefilterChoice(res, rho, m, targets, miss == 0.0, n, front_index=len(front) - 1)
-        # a damping shortfall is a goal of its own (zeta_min over every closed-loop pole,
-        # the prefilter's included, in both loops: F_v sits inside the position loop), never
-        # traded for settling: a damped candidate ranks before any lightly damped one
-        key = (zf < PREFILTER_DAMPING, miss, settle)
-        if best is None or key < best[0]:
-            best = (key, choice)
-        return m
-
     for loops, base in sets:
         # the prefilter is synthesized on a balanced truncation of each loop (its slow, nearly
         # cancelling pole-zero pairs and fast modes carry no weight in the model matching) and
         # judged on the full loops
         Rs = [_reduced(_current_scaled(r, current_unit)) for r in loops]
         zeta_loop = min(_damping(r) for r in Rs)
-
-        def synth(factor: float, rho: float, min_damping: float | None = None) -> PrefilterResult:
-            return model_matching_prefilter(
-                Rs,  # noqa: B023 (called within this iteration)
-                [factor * b for b in base],  # noqa: B023
-                current_weight=rho,
-                order=order,
-                solver=solver,
-                max_frequency=max_frequency,
-                min_damping=min_damping,
-            )
-
-        # the plain solution may invert a lightly damped mode: then the damping is imposed by LMIs
-        # (one loop only: on two loops the region SDP took 15-30 s per solve on the paper axis,
-        # and such a candidate is judged with its damping shortfall)
-        region_damping = min(PREFILTER_DAMPING, 0.95 * zeta_loop)
         for factor in SETTLING_FACTORS:
-            for rho in weights:
+            for rho in CURRENT_WEIGHTS:
+
+                def synth(min_damping: float | None = None) -> PrefilterResult:
+                    return model_matching_prefilter(
+                        Rs,  # noqa: B023 (called within this iteration)
+                        [factor * b for b in base],  # noqa: B023
+                        current_weight=rho,  # noqa: B023
+                        order=order,
+                        solver=solver,
+                        max_frequency=max_frequency,
+                        min_damping=min_damping,
+                    )
+
                 try:
-                    res = synth(factor, rho)
+                    res = synth()
                 except SynthesisError:
                     continue
                 n += 1
                 if _damping(res.prefilter) < PREFILTER_DAMPING and zeta_loop > 0 and len(Rs) == 1:
+                    # the plain solution inverts a lightly damped mode: impose the damping by LMIs
+                    # (one loop only: on two loops the region SDP took 15-30 s per solve on the
+                    # paper axis, and such a candidate is judged with its damping shortfall)
                     try:
-                        res = synth(factor, rho, region_damping)
+                        res = synth(min(PREFILTER_DAMPING, 0.95 * zeta_loop))
                     except SynthesisError:
                         pass
-                m = consider(res, Rs, factor, rho, base)
-                if early_stop and m.current_peak <= peak_limit:
+                miss, settle, m, settle_r = judge(res.prefilter)
+                # a slow, nearly cancelling pole-zero pair of F is a mode slower than the settling
+                # time (the creep goal counts it) unless it inverts one of the loop's: F without
+                # it is delivered when its measured miss is no worse than DIPOLE_MISS_SLACK
+                lean = cancel_slow_dipoles(res.prefilter, 1.0 / min(factor * b for b in base))
+                if lean is not res.prefilter:
+                    judged = judge(lean)
+                    if judged[0] <= miss + DIPOLE_MISS_SLACK:
+                        res = dataclasses.replace(res, prefilter=lean)
+                        miss, settle, m, settle_r = judged
+                zf = _damping(res.prefilter)
+                miss = max(miss, (PREFILTER_DAMPING - zf) / PREFILTER_DAMPING)
+                front.append(
+                    {
+                        "matched_loops": len(Rs),
+                        "settling_factor": factor,
+                        "current_weight": rho,
+                        "settling_1pct": settle,
+                        "settling_1pct_plus30": settle_r,
+                        "peak_current": m.current_peak,
+                        "prefilter_damping": zf,
+                        "miss": miss,
+                    }
+                )
+                choice = PrefilterChoice(res, rho, m, targets, miss == 0.0, n, front_index=len(front) - 1)
+                # a damping shortfall is a goal of its own (zeta_min over every closed-loop pole,
+                # the prefilter's included, in both loops: F_v sits inside the position loop), never
+                # traded for settling: a damped candidate ranks before any lightly damped one
+                key = (zf < PREFILTER_DAMPING, miss, settle)
+                if best is None or key < best[0]:
+                    best = (key, choice)
+                if m.current_peak <= peak_limit:
                     break  # heavier current weights only slow this target down
     if best is None:
         raise SynthesisError("no reference prefilter could be synthesized for this loop")
@@ -421,8 +399,7 @@ def tune_position_prefilter(
     solver: str = "CLARABEL",
     order: int = 8,
 ) -> PrefilterChoice:
-    """The position loop's prefilter (the search of :func:`tune_velocity_prefilter`, over
-    :data:`POSITION_CURRENT_WEIGHTS` without the early stop).
+    """The position loop's prefilter (same search as :func:`tune_velocity_prefilter`).
 
     The model matching acts on the closed position loop (``theta_ref ->
     [Kr theta_l, theta_m, current]``, the velocity prefilter ``Fv`` inside it);
@@ -456,6 +433,4 @@ def tune_position_prefilter(
         solver=solver,
         order=order,
         nyquist=nyquist,
-        weights=POSITION_CURRENT_WEIGHTS,
-        early_stop=False,
     )
