@@ -59,7 +59,7 @@ DIPOLE_MISS_SLACK = 0.01
 #: the weight means the same on every axis and in every unit of the current.  In A (per rad or
 #: per rad/s of reference) rho = 0.1 was negligible on an axis whose target is 6.6 mA per rad/s
 #: (random axis 6) and dominated a position loop whose target is 368 A/rad (random axis 8: its
-#: prefilter settled in 6.7 / f_ar, matching error 3.4; in units of the target 3.1 / f_ar, 0.10)
+#: prefilter settled in 6.7 / f_ar, matching error 3.4; in units of the target 2.3 / f_ar, 0.24)
 CURRENT_WEIGHTS = (0.1, 0.3, 1.0)
 
 
